@@ -1,0 +1,93 @@
+"""The pipeline interface and registry.
+
+A pipeline is pure: it is built from its profile parameters, receives the
+aircraft's ``SignalState`` each time one of its trigger signals is updated,
+and returns ``Verdict``s. It owns no I/O and reads no clock; time comes in as
+``t`` (seconds, the aircraft's boot-clock time base). Replaying the same
+input gives the same output.
+
+``series`` holds the pipeline's named time series (residuals, test
+statistics, thresholds, estimates) as of the last step, for reports, plots and
+the dashboard. ``stale`` is True while its inputs are missing; the alarm
+manager then raises an "inputs stale" info event and no fault alarm.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any, ClassVar
+
+from .events import Verdict
+from .signals import SignalState
+
+
+class Pipeline:
+    """Base class. Subclasses set ``name``, ``triggers``, ``required`` and
+    implement ``step``."""
+
+    name: ClassVar[str] = ""
+    #: signals whose update calls ``step`` (usually the method's sample clock)
+    triggers: ClassVar[tuple[str, ...]] = ()
+    #: describes the parameter table of the profile (a dataclass type)
+    params_type: ClassVar[type | None] = None
+
+    def __init__(self, params: Any, profile: Any) -> None:
+        self.params = params
+        self.profile = profile
+        self.series: dict[str, float] = {}
+        self.stale: bool = False
+        self.stale_reason: str = ""
+
+    @property
+    def required(self) -> tuple[str, ...]:
+        """Signals the pipeline needs fresh to run."""
+        return ()
+
+    def step(self, t: float, sig: SignalState) -> list[Verdict]:
+        raise NotImplementedError
+
+    def reset(self) -> None:
+        """Forget all state (vehicle reboot); parameters stay."""
+        self.__init__(self.params, self.profile)  # type: ignore[misc]
+
+    #: names of series that are thresholds for another series: {"glrt_r1": "gamma_r1"}
+    thresholds: ClassVar[dict[str, str]] = {}
+
+
+REGISTRY: dict[str, type[Pipeline]] = {}
+
+
+def register(cls: type[Pipeline]) -> type[Pipeline]:
+    """Class decorator adding a pipeline to the registry under ``cls.name``."""
+    if not cls.name:
+        raise ValueError(f"{cls.__name__} has no name")
+    REGISTRY[cls.name] = cls
+    return cls
+
+
+def pipeline_class(name: str) -> type[Pipeline]:
+    _load_builtin()
+    try:
+        return REGISTRY[name]
+    except KeyError:
+        raise KeyError(f"unknown pipeline {name!r}; known: {sorted(REGISTRY)}") from None
+
+
+_loaded = False
+
+
+def _load_builtin() -> None:
+    global _loaded
+    if _loaded:
+        return
+    _loaded = True
+    import importlib
+    import pkgutil
+
+    from . import pipelines
+
+    for mod in pkgutil.iter_modules(pipelines.__path__):
+        importlib.import_module(f"{pipelines.__name__}.{mod.name}")
+
+
+PipelineFactory = Callable[[Any, Any], Pipeline]

@@ -1,0 +1,257 @@
+"""Airframe profiles and the monitor config (TOML, validated by ``schema``).
+
+A profile is one TOML file per airframe::
+
+    [airframe]     physical constants, envelope
+    [telemetry]    which MAVLink message/field feeds each signal, units, PWM maps
+    [pipelines]    run = [...]; one sub-table of parameters per pipeline
+
+``load_profile(name_or_path)`` finds a profile by name in ``configs/`` (the
+working directory's, then the one shipped beside the package) or by path.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+from .schema import ProfileError, load_table, param
+
+__all__ = [
+    "ProfileError",
+    "Profile",
+    "AirframeParams",
+    "TelemetryMap",
+    "ServoMap",
+    "MonitorConfig",
+    "load_profile",
+    "load_monitor_config",
+    "find_config",
+    "CONFIG_DIRS",
+]
+
+PACKAGE_CONFIGS = Path(__file__).resolve().parent.parent.parent / "configs"
+
+
+def _config_dirs() -> list[Path]:
+    dirs = [Path.cwd() / "configs", PACKAGE_CONFIGS]
+    out: list[Path] = []
+    for d in dirs:
+        if d.is_dir() and d not in out:
+            out.append(d)
+    return out
+
+
+CONFIG_DIRS = _config_dirs
+
+
+@dataclass
+class ServoMap:
+    """Maps one SERVO_OUTPUT_RAW channel to a control-surface angle:
+    deg = sign * (pwm_us - trim_us) / us_per_deg."""
+
+    channel: int = param(doc="servo output channel, 1-16", lo=1, hi=16)
+    trim_us: float = param(1500.0, doc="PWM at zero deflection", units="µs")
+    us_per_deg: float = param(10.0, doc="PWM change per degree of deflection", units="µs/deg")
+    sign: int = param(1, doc="+1 or -1: which way positive PWM moves the surface", choices=(1, -1))
+
+
+@dataclass
+class TelemetryMap:
+    """Which MAVLink sources feed each signal (first listed that is heard wins;
+    a later one is used only while the earlier ones are silent)."""
+
+    airspeed: list[str] = param(
+        ["VFR_HUD.airspeed", "AIRSPEED.airspeed", "SCALED_PRESSURE.press_diff"],
+        doc="airspeed sources, in order of preference",
+    )
+    airspeed_kind: Literal["IAS", "TAS"] = param(
+        "IAS", doc="what the airspeed source reports: IAS (convert with density) or TAS"
+    )
+    groundspeed: list[str] = param(
+        ["GPS_RAW_INT", "GLOBAL_POSITION_INT"], doc="ground velocity sources, in order"
+    )
+    altitude: list[str] = param(
+        ["GLOBAL_POSITION_INT.alt", "VFR_HUD.alt", "GPS_RAW_INT.alt"], doc="altitude sources"
+    )
+    imu: list[str] = param(
+        ["HIGHRES_IMU", "SCALED_IMU", "SCALED_IMU2", "RAW_IMU"], doc="specific-force sources"
+    )
+    raw_imu_acc_scale: float = param(
+        9.80665e-3, doc="RAW_IMU acceleration scale (m/s^2 per count)", units="m/s^2"
+    )
+    engine_speed: list[str] = param(
+        ["RPM.rpm1", "EFI_STATUS.rpm", "ESC_TELEMETRY_1_TO_4.rpm"], doc="engine speed sources"
+    )
+    throttle: list[str] = param(["VFR_HUD.throttle"], doc="throttle sources")
+    throttle_servo: ServoMap | None = param(
+        None, doc="throttle from a SERVO_OUTPUT_RAW channel (trim = idle, us_per_deg = µs per %)"
+    )
+    elevon_left: ServoMap | None = param(None, doc="left elevon PWM map")
+    elevon_right: ServoMap | None = param(None, doc="right elevon PWM map")
+    aircraft_component: int = param(
+        1, doc="MAVLink component id of the autopilot (others are ignored), 0 = any", lo=0, hi=255
+    )
+
+
+@dataclass
+class AirframeParams:
+    """Physical constants and flight envelope of the airframe."""
+
+    name: str = param(doc="airframe name (used in reports)")
+    description: str = param("", doc="free text")
+    mass: float = param(0.0, doc="take-off mass", units="kg", lo=0.0)
+    wing_area: float = param(0.0, doc="reference wing area S", units="m^2", lo=0.0)
+    wingspan: float = param(0.0, doc="wing span", units="m", lo=0.0)
+    prop_diameter: float = param(0.0, doc="propeller diameter D", units="m", lo=0.0)
+    stall_speed: float = param(0.0, doc="stall speed (envelope lower edge)", units="m/s", lo=0.0)
+    cruise_speed: float = param(0.0, doc="nominal cruise airspeed", units="m/s", lo=0.0)
+    max_speed: float = param(0.0, doc="never-exceed airspeed (envelope upper edge)", units="m/s", lo=0.0)
+    flight_speed: float = param(
+        0.0,
+        doc="ground speed above which the aircraft counts as flying (0 = 0.8 x stall_speed)",
+        units="m/s",
+        lo=0.0,
+    )
+
+    @property
+    def in_flight_speed(self) -> float:
+        return self.flight_speed or 0.8 * self.stall_speed
+
+
+@dataclass
+class Profile:
+    airframe: AirframeParams
+    telemetry: TelemetryMap
+    run: list[str]
+    pipelines: dict[str, Any]
+    path: str = ""
+
+    @property
+    def name(self) -> str:
+        return self.airframe.name
+
+
+def find_config(name_or_path: str | Path) -> Path:
+    """Resolve a profile name (``banshee``) or a path to a TOML file."""
+    p = Path(name_or_path)
+    if p.suffix == ".toml" or p.exists() or "/" in str(name_or_path):
+        if not p.is_file():
+            raise ProfileError(p, "", "an existing profile file")
+        return p
+    for d in _config_dirs():
+        c = d / f"{name_or_path}.toml"
+        if c.is_file():
+            return c
+    known = sorted({c.stem for d in _config_dirs() for c in d.glob("*.toml")} - {"monitor"})
+    raise ProfileError(name_or_path, "", f"a profile name (known: {', '.join(known)}) or a path")
+
+
+def _read_toml(path: Path) -> dict[str, Any]:
+    try:
+        with open(path, "rb") as f:
+            return tomllib.load(f)
+    except tomllib.TOMLDecodeError as e:
+        raise ProfileError(path, "", f"valid TOML ({e})") from None
+    except OSError as e:
+        raise ProfileError(path, "", f"a readable file ({e.strerror})") from None
+
+
+def load_profile(name_or_path: str | Path) -> Profile:
+    from ..pipeline import pipeline_class
+
+    path = find_config(name_or_path)
+    data = _read_toml(path)
+    for k in data:
+        if k not in ("airframe", "telemetry", "pipelines"):
+            raise ProfileError(path, k, "one of the top-level tables airframe, telemetry, pipelines")
+    if "airframe" not in data:
+        raise ProfileError(path, "airframe", "a required table [airframe]")
+    airframe = load_table(AirframeParams, _table(data, "airframe", path), path, "airframe")
+    telemetry = load_table(TelemetryMap, _table(data, "telemetry", path), path, "telemetry")
+    ptab = _table(data, "pipelines", path)
+    run = ptab.get("run", ["health"])
+    if not isinstance(run, list) or not all(isinstance(x, str) for x in run):
+        raise ProfileError(path, "pipelines.run", "an array of pipeline names", run)
+    if "health" not in run:
+        run = ["health", *run]
+    params: dict[str, Any] = {}
+    for name in run:
+        try:
+            cls = pipeline_class(name)
+        except KeyError as e:
+            raise ProfileError(path, "pipelines.run", str(e.args[0])) from None
+        table = ptab.get(name, {})
+        if not isinstance(table, dict):
+            raise ProfileError(path, f"pipelines.{name}", "a table", table)
+        params[name] = (
+            load_table(cls.params_type, table, path, f"pipelines.{name}") if cls.params_type else table
+        )
+    for k in ptab:
+        if k != "run" and k not in run:
+            raise ProfileError(path, f"pipelines.{k}", f"a pipeline listed in pipelines.run {run}")
+    prof = Profile(airframe, telemetry, run, params, str(path))
+    for name in run:
+        hook = getattr(pipeline_class(name), "check_profile", None)
+        if hook is not None:
+            try:
+                hook(params[name], prof)
+            except ValueError as e:
+                raise ProfileError(path, f"pipelines.{name}", str(e)) from None
+    return prof
+
+
+def _table(data: dict[str, Any], key: str, path: Path) -> dict[str, Any]:
+    v = data.get(key, {})
+    if not isinstance(v, dict):
+        raise ProfileError(path, key, "a table", v)
+    return v
+
+
+@dataclass
+class AircraftEntry:
+    """One known aircraft of the monitor config."""
+
+    profile: str = param(doc="profile name in configs/ or path to a profile TOML")
+    name: str = param("", doc="display name")
+
+
+@dataclass
+class MonitorConfig:
+    """The monitor config: which profile each system id flies, and the outputs."""
+
+    default_profile: str = param(
+        "banshee", doc="profile for a system id not listed under [aircraft] (a warning is shown)"
+    )
+    aircraft: dict[str, AircraftEntry] = param({}, doc="system id -> profile")
+    gcs_sysids: list[int] = param([255], doc="system ids that are ground stations, never aircraft")
+    statustext_out: list[str] = param([], doc="MAVLink URLs STATUSTEXT alarms are sent to")
+    source_system: int = param(254, doc="our own MAVLink system id", lo=1, hi=255)
+    source_component: int = param(191, doc="our own MAVLink component id", lo=1, hi=255)
+    alarm_log: str = param("groundfdi-alarms.jsonl", doc="append-only JSONL alarm log")
+    link_lost_s: float = param(3.0, doc="silence after which an aircraft shows LINK LOST", units="s")
+    signing_key_file: str = param("", doc="file with the MAVLink 2 signing passphrase (empty: off)")
+    require_signing: bool = param(False, doc="drop unsigned / wrongly signed packets")
+    path: str = param("", doc="(set by the loader)")
+
+    def validate(self) -> None:
+        for k in self.aircraft:
+            if not k.isdigit() or not 1 <= int(k) <= 255:
+                raise ValueError(f"[aircraft] keys to be system ids 1-255, got {k!r}")
+
+    def profile_for(self, sysid: int) -> tuple[str, bool]:
+        """(profile name, whether it was configured)."""
+        e = self.aircraft.get(str(sysid))
+        return (e.profile, True) if e else (self.default_profile, False)
+
+
+def load_monitor_config(path: str | Path | None) -> MonitorConfig:
+    if path is None:
+        return MonitorConfig()
+    p = Path(path)
+    data = _read_toml(p)
+    cfg = load_table(MonitorConfig, data, p)
+    return dataclasses.replace(cfg, path=str(p))
