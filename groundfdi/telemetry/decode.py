@@ -1,0 +1,286 @@
+"""MAVLink message -> SI signals, once, in one place (DESIGN.md telemetry contract).
+
+``Decoder`` is built per aircraft from the profile's ``TelemetryMap``. Its
+``decode(msg, recv_t)`` returns ``(t, updates)``: the sample time on the
+aircraft's boot-clock time base and a list of ``(signal, value)`` in SI units.
+
+Time: a message with ``time_boot_ms`` / ``time_usec`` (boot-relative) carries
+its own time. A message without one (VFR_HUD, RPM, NAV_CONTROLLER_OUTPUT,
+SERVO_OUTPUT_RAW whose 32-bit µs clock wraps) gets ``recv_t - offset``, where
+``offset`` tracks receive time minus boot time of the timed messages (it
+follows decreases at once and increases slowly, so a latency spike does not
+move it). Every signal of one aircraft is therefore on one clock.
+
+Sources: each signal lists its sources in order of preference; a less
+preferred source is used only while the preferred ones have been silent for
+``FALLBACK_S``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any
+
+from ..atmosphere import airspeed_from_dp, isa_density
+from ..profile import ServoMap, TelemetryMap
+from ..signals import SIGNALS
+
+FALLBACK_S = 2.0
+G0 = 9.80665
+_DEG = math.pi / 180.0
+_UNIX_US = 1e15  # a time_usec above this is unix time, not boot time
+
+Updates = list[tuple[str, float]]
+
+
+class Decoder:
+    """Per-aircraft decoder (it keeps the boot-clock offset and source choice)."""
+
+    def __init__(self, tm: TelemetryMap) -> None:
+        self.tm = tm
+        self.offset: float | None = None  # recv_t - boot_t
+        self.last_boot: float = -math.inf  # largest boot time seen
+        self._src_prio: dict[str, int] = {}
+        self._src_seen: dict[tuple[str, int], float] = {}
+        self.handlers: dict[str, Callable[[Any, float], Updates]] = {}
+        self._build()
+
+    # ------------------------------------------------------------------ time
+    def sample_time(self, msg: Any, recv_t: float) -> tuple[float, bool]:
+        """(boot-clock time, whether the message carried it)."""
+        tb = getattr(msg, "time_boot_ms", None)
+        if tb is not None:
+            t = tb * 1e-3
+        else:
+            tu = getattr(msg, "time_usec", None)
+            if tu is None or tu > _UNIX_US or msg.get_type() == "SERVO_OUTPUT_RAW":
+                if self.offset is None:
+                    return recv_t, False
+                return recv_t - self.offset, False
+            t = tu * 1e-6
+        off = recv_t - t
+        if self.offset is None or off < self.offset:
+            self.offset = off
+        else:
+            self.offset += 0.002 * (off - self.offset)
+        return t, True
+
+    def reset_clock(self) -> None:
+        self.offset = None
+        self.last_boot = -math.inf
+        self._src_seen.clear()
+
+    # --------------------------------------------------------------- sources
+    def _choose(self, signal: str, prio: int, t: float) -> bool:
+        """Whether source number ``prio`` may feed ``signal`` at time ``t``."""
+        seen = self._src_seen
+        seen[(signal, prio)] = t
+        for better in range(prio):
+            ts = seen.get((signal, better))
+            if ts is not None and t - ts <= FALLBACK_S:
+                return False
+        self._src_prio[signal] = prio
+        return True
+
+    def active_source(self, signal: str) -> int | None:
+        return self._src_prio.get(signal)
+
+    # -------------------------------------------------------------- handlers
+    def _build(self) -> None:
+        tm = self.tm
+        h: dict[str, list[Callable[[Any, float], Updates]]] = {}
+
+        def add(msg_type: str, fn: Callable[[Any, float], Updates]) -> None:
+            h.setdefault(msg_type, []).append(fn)
+
+        add("ATTITUDE", lambda m, t: [
+            ("roll", m.roll), ("pitch", m.pitch), ("yaw", m.yaw),
+            ("p", m.rollspeed), ("q", m.pitchspeed), ("r", m.yawspeed),
+        ])
+        add("NAV_CONTROLLER_OUTPUT", lambda m, t: [("roll_cmd", m.nav_roll * _DEG)])
+        add("WIND", lambda m, t: [
+            ("wind_speed", m.speed), ("wind_dir_to", ((m.direction + 180.0) % 360.0) * _DEG),
+        ])
+        add("SCALED_PRESSURE", lambda m, t: [
+            ("press_abs", m.press_abs * 100.0), ("temperature", m.temperature * 0.01 + 273.15),
+            ("press_diff", m.press_diff * 100.0),
+        ])
+        add("AOA_SSA", lambda m, t: [("aoa", m.AOA * _DEG), ("ssa", m.SSA * _DEG)])
+
+        # airspeed
+        for prio, src in enumerate(tm.airspeed):
+            add(*self._airspeed_source(src, prio))
+        # ground velocity
+        for prio, src in enumerate(tm.groundspeed):
+            if src == "GPS_RAW_INT":
+                add("GPS_RAW_INT", self._gps_raw(prio))
+            elif src == "GLOBAL_POSITION_INT":
+                add("GLOBAL_POSITION_INT", self._gpi_vel(prio))
+            else:
+                raise ValueError(f"telemetry.groundspeed: unknown source {src!r}")
+        if "GLOBAL_POSITION_INT" not in tm.groundspeed:
+            add("GLOBAL_POSITION_INT", lambda m, t: [
+                ("vn", m.vx * 0.01), ("ve", m.vy * 0.01), ("vd", m.vz * 0.01)])
+        # altitude (and ISA density from it)
+        for prio, src in enumerate(tm.altitude):
+            add(*self._alt_source(src, prio))
+        # IMU
+        for prio, src in enumerate(tm.imu):
+            add(src, self._imu(src, prio))
+        # engine speed
+        for prio, src in enumerate(tm.engine_speed):
+            add(*self._rpm_source(src, prio))
+        for prio, src in enumerate(tm.throttle):
+            msg, _, fld = src.partition(".")
+            if src != "VFR_HUD.throttle":
+                raise ValueError(f"telemetry.throttle: unknown source {src!r}")
+            add("VFR_HUD", self._gated("throttle", prio, lambda m: m.throttle * 0.01))
+        servo: list[tuple[str, ServoMap, float]] = []
+        if tm.elevon_left:
+            servo.append(("elevon_left", tm.elevon_left, _DEG))
+        if tm.elevon_right:
+            servo.append(("elevon_right", tm.elevon_right, _DEG))
+        if tm.throttle_servo:
+            servo.append(("throttle", tm.throttle_servo, 0.01))
+        if servo:
+            add("SERVO_OUTPUT_RAW", _servo_handler(servo))
+
+        self.handlers = {k: _chain(v) for k, v in h.items()}
+
+    def _gated(self, signal: str, prio: int, fn: Callable[[Any], float]) -> Callable[[Any, float], Updates]:
+        choose = self._choose
+
+        def handler(m: Any, t: float) -> Updates:
+            return [(signal, fn(m))] if choose(signal, prio, t) else []
+
+        return handler
+
+    def _airspeed_source(self, src: str, prio: int) -> tuple[str, Callable[[Any, float], Updates]]:
+        if src == "VFR_HUD.airspeed":
+            return "VFR_HUD", self._gated("airspeed", prio, lambda m: m.airspeed)
+        if src == "AIRSPEED.airspeed":
+            return "AIRSPEED", self._gated("airspeed", prio, lambda m: m.airspeed)
+        if src == "SCALED_PRESSURE.press_diff":
+            # indicated airspeed from dynamic pressure at sea-level density
+            return "SCALED_PRESSURE", self._gated(
+                "airspeed", prio, lambda m: airspeed_from_dp(m.press_diff * 100.0)
+            )
+        raise ValueError(f"telemetry.airspeed: unknown source {src!r}")
+
+    def _gps_raw(self, prio: int) -> Callable[[Any, float], Updates]:
+        choose = self._choose
+
+        def handler(m: Any, t: float) -> Updates:
+            if m.vel == 65535 or m.cog == 65535 or m.fix_type < 3:
+                return []
+            if not choose("groundspeed", prio, t):
+                return []
+            return [("groundspeed", m.vel * 0.01), ("course", m.cog * 0.01 * _DEG)]
+
+        return handler
+
+    def _gpi_vel(self, prio: int) -> Callable[[Any, float], Updates]:
+        choose = self._choose
+
+        def handler(m: Any, t: float) -> Updates:
+            vn, ve, vd = m.vx * 0.01, m.vy * 0.01, m.vz * 0.01
+            out = [("vn", vn), ("ve", ve), ("vd", vd)]
+            if choose("groundspeed", prio, t):
+                out.append(("groundspeed", math.hypot(vn, ve)))
+                out.append(("course", math.atan2(ve, vn) % (2 * math.pi)))
+            return out
+
+        return handler
+
+    def _alt_source(self, src: str, prio: int) -> tuple[str, Callable[[Any, float], Updates]]:
+        msg, _, fld = src.partition(".")
+        scale = {"GLOBAL_POSITION_INT.alt": 1e-3, "GPS_RAW_INT.alt": 1e-3, "VFR_HUD.alt": 1.0}.get(src)
+        if scale is None:
+            raise ValueError(f"telemetry.altitude: unknown source {src!r}")
+        choose = self._choose
+
+        def handler(m: Any, t: float) -> Updates:
+            if not choose("alt", prio, t):
+                return []
+            alt = getattr(m, fld) * scale
+            return [("alt", alt), ("rho", isa_density(alt))]
+
+        return msg, handler
+
+    def _imu(self, src: str, prio: int) -> Callable[[Any, float], Updates]:
+        choose = self._choose
+        if src == "HIGHRES_IMU":
+            def fn(m: Any) -> Updates:
+                return [("ax", m.xacc), ("ay", m.yacc), ("az", m.zacc),
+                        ("gyro_x", m.xgyro), ("gyro_y", m.ygyro), ("gyro_z", m.zgyro)]
+        elif src.startswith("SCALED_IMU"):
+            k = G0 * 1e-3
+
+            def fn(m: Any) -> Updates:
+                return [("ax", m.xacc * k), ("ay", m.yacc * k), ("az", m.zacc * k),
+                        ("gyro_x", m.xgyro * 1e-3), ("gyro_y", m.ygyro * 1e-3),
+                        ("gyro_z", m.zgyro * 1e-3)]
+        elif src == "RAW_IMU":
+            k = self.tm.raw_imu_acc_scale
+
+            def fn(m: Any) -> Updates:
+                return [("ax", m.xacc * k), ("ay", m.yacc * k), ("az", m.zacc * k)]
+        else:
+            raise ValueError(f"telemetry.imu: unknown source {src!r}")
+
+        def handler(m: Any, t: float) -> Updates:
+            return fn(m) if choose("ax", prio, t) else []
+
+        return handler
+
+    def _rpm_source(self, src: str, prio: int) -> tuple[str, Callable[[Any, float], Updates]]:
+        if src == "RPM.rpm1":
+            return "RPM", self._gated("engine_speed", prio, lambda m: m.rpm1 / 60.0)
+        if src == "EFI_STATUS.rpm":
+            return "EFI_STATUS", self._gated("engine_speed", prio, lambda m: m.rpm / 60.0)
+        if src == "ESC_TELEMETRY_1_TO_4.rpm":
+            return "ESC_TELEMETRY_1_TO_4", self._gated("engine_speed", prio, lambda m: m.rpm[0] / 60.0)
+        raise ValueError(f"telemetry.engine_speed: unknown source {src!r}")
+
+    # ---------------------------------------------------------------- decode
+    def decode(self, msg: Any, recv_t: float) -> tuple[float, Updates, bool] | None:
+        """``(t, updates, timed)`` for a contract message, ``None`` for any other."""
+        handler = self.handlers.get(msg.get_type())
+        if handler is None:
+            return None
+        t, timed = self.sample_time(msg, recv_t)
+        return t, handler(msg, t), timed
+
+
+def _chain(fns: list[Callable[[Any, float], Updates]]) -> Callable[[Any, float], Updates]:
+    if len(fns) == 1:
+        return fns[0]
+
+    def handler(m: Any, t: float) -> Updates:
+        out: Updates = []
+        for f in fns:
+            out.extend(f(m, t))
+        return out
+
+    return handler
+
+
+def _servo_handler(maps: list[tuple[str, ServoMap, float]]) -> Callable[[Any, float], Updates]:
+    prepared = [(sig, f"servo{sm.channel}_raw", sm.trim_us, sm.sign / sm.us_per_deg * k)
+                for sig, sm, k in maps]
+
+    def handler(m: Any, t: float) -> Updates:
+        out: Updates = []
+        for sig, fld, trim, gain in prepared:
+            pwm = getattr(m, fld)
+            if pwm == 0 or pwm == 65535:  # channel not output
+                continue
+            out.append((sig, (pwm - trim) * gain))
+        return out
+
+    return handler
+
+
+def known_signal(name: str) -> bool:
+    return name in SIGNALS
