@@ -38,10 +38,14 @@ class Pipeline:
         self.stale: bool = False
         self.stale_reason: str = ""
 
+    #: signals the pipeline needs fresh to run (the health pipeline watches them)
+    required_signals: ClassVar[tuple[str, ...]] = ()
+    #: > 0: also stepped every ``tick_s`` seconds of aircraft time on any message
+    tick_s: ClassVar[float] = 0.0
+
     @property
     def required(self) -> tuple[str, ...]:
-        """Signals the pipeline needs fresh to run."""
-        return ()
+        return self.required_signals
 
     def step(self, t: float, sig: SignalState) -> list[Verdict]:
         raise NotImplementedError

@@ -1,0 +1,301 @@
+"""One ``Aircraft`` per MAVLink system id, and the ``Router`` that creates them.
+
+The aircraft owns its decoder, its ``SignalState``, its pipelines and their
+alarm states. ``handle(msg, recv_t, t_rel)`` does, per message:
+
+1. link bookkeeping (count, rate, last heard);
+2. drop duplicates (same component, message id and sequence number as the
+   previous packet) and, for messages with a boot clock, out-of-order samples
+   (older than the last of that message type);
+3. detect a reboot (boot clock back by more than ``REBOOT_BACK_S``): the
+   pipelines and signals are reset and an info event is emitted;
+4. decode into SI signals; NaN / out-of-range values are counted, not stored;
+5. step each pipeline one of whose trigger signals was updated (and the
+   periodic ones every ``tick_s``), and pass its verdicts to its alarm
+   manager. A pipeline that throws is reset and reported, never fatal.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import defaultdict
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from .alarms import PipelineAlarms, alarms_for
+from .events import Event
+from .pipeline import Pipeline, pipeline_class
+from .profile import MonitorConfig, Profile, load_profile
+from .signals import SIGNALS, SignalState
+from .telemetry.decode import Decoder
+
+REBOOT_BACK_S = 2.0
+
+#: message types that make a system id an aircraft
+CONTRACT_MESSAGES = frozenset({
+    "ATTITUDE", "VFR_HUD", "GPS_RAW_INT", "GLOBAL_POSITION_INT", "HIGHRES_IMU", "SCALED_IMU",
+    "SCALED_IMU2", "SCALED_IMU3", "RAW_IMU", "RPM", "EFI_STATUS", "ESC_TELEMETRY_1_TO_4", "AOA_SSA",
+    "SERVO_OUTPUT_RAW", "NAV_CONTROLLER_OUTPUT", "SCALED_PRESSURE", "AIRSPEED", "WIND",
+})
+MAV_TYPE_GCS = 6
+_RANGES = {n: (s.lo, s.hi) for n, s in SIGNALS.items()}
+
+
+@dataclass
+class LinkStats:
+    messages: int = 0
+    duplicates: int = 0
+    out_of_order: int = 0
+    reboots: int = 0
+    ignored_component: int = 0
+    pipeline_errors: int = 0
+    first_heard: float = math.nan
+    last_heard: float = math.nan
+    count: dict[str, int] = field(default_factory=lambda: defaultdict(int))
+    last_seen: dict[str, float] = field(default_factory=dict)
+    interval: dict[str, float] = field(default_factory=dict)  # EWMA of the receive interval
+
+    def rate(self, msg_type: str) -> float:
+        dt = self.interval.get(msg_type)
+        return 1.0 / dt if dt else 0.0
+
+    def rates(self) -> dict[str, float]:
+        return {k: self.rate(k) for k in sorted(self.interval)}
+
+
+class Aircraft:
+    def __init__(self, sysid: int, profile: Profile, record_series: bool = False,
+                 profile_configured: bool = True) -> None:
+        self.sysid = sysid
+        self.profile = profile
+        self.profile_configured = profile_configured
+        self.decoder = Decoder(profile.telemetry)
+        self.sig = SignalState()
+        self.link = LinkStats()
+        self.record_series = record_series
+        self.series: dict[str, dict[str, list[tuple[float, float]]]] = {}
+        self.pipelines: list[Pipeline] = []
+        self.alarms: dict[str, PipelineAlarms] = {}
+        self.events: list[Event] = []
+        for name in profile.run:
+            cls = pipeline_class(name)
+            p = cls(profile.pipelines[name], profile)
+            self.pipelines.append(p)
+            self.alarms[name] = alarms_for(sysid, name, profile.pipelines[name])
+            self.series[name] = defaultdict(list)
+        self._by_trigger: dict[str, list[Pipeline]] = defaultdict(list)
+        for p in self.pipelines:
+            for trig in p.triggers:
+                self._by_trigger[trig].append(p)
+        self._ticked = [p for p in self.pipelines if getattr(p, "tick_s", 0.0) > 0]
+        self._next_tick = -math.inf
+        self._last_seq: dict[int, tuple[int, int]] = {}
+        self._last_t: dict[str, float] = {}
+        self._timed_seen = False
+        self.t = math.nan  # latest sample time (boot clock)
+        self.t_rel = 0.0
+        self._component = profile.telemetry.aircraft_component
+
+    # ------------------------------------------------------------------
+    def handle(self, msg: Any, recv_t: float, t_rel: float) -> list[Event]:
+        link = self.link
+        mtype = msg.get_type()
+        hdr = msg.get_header()
+        if self._component and hdr.srcComponent != self._component:
+            link.ignored_component += 1
+            return []
+        link.messages += 1
+        link.count[mtype] += 1
+        prev = link.last_seen.get(mtype)
+        if prev is not None:
+            dt = recv_t - prev
+            if dt > 0:
+                iv = link.interval.get(mtype)
+                link.interval[mtype] = dt if iv is None else iv + 0.1 * (dt - iv)
+        link.last_seen[mtype] = recv_t
+        if link.first_heard != link.first_heard:
+            link.first_heard = recv_t
+        link.last_heard = recv_t
+        self.t_rel = t_rel
+        key = (hdr.msgId, hdr.seq)
+        if self._last_seq.get(hdr.srcComponent) == key:
+            link.duplicates += 1
+            return []
+        self._last_seq[hdr.srcComponent] = key
+
+        handler = self.decoder.handlers.get(mtype)
+        if handler is None:
+            return []
+        events: list[Event] = []
+        dec = self.decoder
+        t, timed = dec.sample_time(msg, recv_t)
+        if timed:
+            if t < dec.last_boot - REBOOT_BACK_S:
+                events.extend(self._reboot(t, t_rel))
+                t, timed = dec.sample_time(msg, recv_t)
+            elif not self._timed_seen:
+                # first boot-clock sample: the time base moves from receive time to boot time
+                self._timed_seen = True
+                self._reset_state()
+            last = self._last_t.get(mtype)
+            if last is not None and t <= last:
+                if t < last:
+                    link.out_of_order += 1
+                else:
+                    link.duplicates += 1
+                return events
+            self._last_t[mtype] = t
+            if t > dec.last_boot:
+                dec.last_boot = t
+        elif self._timed_seen and t < self.t - REBOOT_BACK_S:
+            return events  # an untimed message from before a reboot we already saw
+        self.t = t
+        updated = handler(msg, t)
+        if not updated:
+            return events
+        sig = self.sig
+        value, time, rejected = sig.value, sig.time, sig.rejected
+        fired: list[Pipeline] = []
+        for name, v in updated:
+            lo, hi = _RANGES[name]
+            if lo <= v <= hi:
+                value[name] = v
+                time[name] = t
+                ps = self._by_trigger.get(name)
+                if ps:
+                    for p in ps:
+                        if p not in fired:
+                            fired.append(p)
+            else:
+                rejected[name] = rejected.get(name, 0) + 1
+        if self._ticked and t >= self._next_tick:
+            self._next_tick = t + 1.0
+            for p in self._ticked:
+                if p not in fired:
+                    fired.append(p)
+        for p in fired:
+            events.extend(self._step(p, t, t_rel))
+        return events
+
+    def tick(self, recv_t: float, t_rel: float) -> list[Event]:
+        """Step the periodic pipelines with no message (a silent link)."""
+        if self.decoder.offset is None or not self._ticked:
+            return []
+        t = recv_t - self.decoder.offset
+        if t < self._next_tick:
+            return []
+        self._next_tick = t + 1.0
+        out: list[Event] = []
+        for p in self._ticked:
+            out.extend(self._step(p, t, t_rel))
+        return out
+
+    def _step(self, p: Pipeline, t: float, t_rel: float) -> list[Event]:
+        try:
+            verdicts = p.step(t, self.sig)
+        except Exception as e:  # a bug in one pipeline must not take the monitor down
+            self.link.pipeline_errors += 1
+            p.reset()
+            al = self.alarms[p.name]
+            ev = Event(t_rel, t, self.sysid, p.name, "pipeline_error", "", "raised", "warning",
+                       f"{p.name}: internal error {type(e).__name__}: {e}"[:200])
+            al.stale_raised = False
+            self.events.append(ev)
+            return [ev]
+        if self.record_series:
+            rec = self.series[p.name]
+            for k, v in p.series.items():
+                rec[k].append((t, v))
+        evs = self.alarms[p.name].update(verdicts, p.stale, p.stale_reason, t, t_rel)
+        if evs:
+            self.events.extend(evs)
+        return evs
+
+    def _reset_state(self) -> None:
+        self.sig.clear()
+        self._last_t.clear()
+        for p in self.pipelines:
+            p.reset()
+        self._next_tick = -math.inf
+
+    def _reboot(self, t: float, t_rel: float) -> list[Event]:
+        self.link.reboots += 1
+        self.decoder.reset_clock()
+        self._reset_state()
+        ev = Event(t_rel, t, self.sysid, "health", "vehicle_reboot", "", "raised", "info",
+                   f"sys{self.sysid} rebooted: boot clock went back; pipelines restarted")
+        self.events.append(ev)
+        return [ev]
+
+    # ------------------------------------------------------------------
+    def active_alarms(self) -> list[tuple[str, str, Any]]:
+        out = []
+        for name, al in self.alarms.items():
+            for fault, st in al.active():
+                out.append((name, fault, st))
+        return out
+
+
+class Router:
+    """Routes messages by system id to one ``Aircraft`` each.
+
+    ``profile_for(sysid)`` picks the profile: a fixed one (replay
+    ``--airframe``) or the monitor config's mapping. System ids listed as
+    ground stations, or whose HEARTBEAT says MAV_TYPE_GCS, are never aircraft;
+    neither is a system id that sends only non-contract messages.
+    """
+
+    def __init__(self, config: MonitorConfig | None = None, airframe: str | None = None,
+                 record_series: bool = False,
+                 on_new: Callable[[Aircraft], None] | None = None) -> None:
+        self.config = config or MonitorConfig()
+        self.airframe = airframe
+        self.record_series = record_series
+        self.aircraft: dict[int, Aircraft] = {}
+        self.gcs: set[int] = set(self.config.gcs_sysids)
+        self.ignored: dict[str, int] = defaultdict(int)
+        self.warnings: list[str] = []
+        self.on_new = on_new
+        self._profiles: dict[str, Profile] = {}
+
+    def _profile(self, name: str) -> Profile:
+        p = self._profiles.get(name)
+        if p is None:
+            p = self._profiles[name] = load_profile(name)
+        return p
+
+    def route(self, msg: Any, recv_t: float, t_rel: float) -> list[Event]:
+        sysid = msg.get_srcSystem()
+        ac = self.aircraft.get(sysid)
+        if ac is None:
+            mtype = msg.get_type()
+            if sysid in self.gcs or sysid == 0:
+                self.ignored["gcs"] += 1
+                return []
+            if mtype == "HEARTBEAT":
+                if msg.type == MAV_TYPE_GCS:
+                    self.gcs.add(sysid)
+                    self.ignored["gcs"] += 1
+                    return []
+            if mtype not in CONTRACT_MESSAGES:
+                self.ignored["not_aircraft"] += 1
+                return []
+            ac = self._new_aircraft(sysid)
+        elif msg.get_type() == "HEARTBEAT":
+            return []
+        return ac.handle(msg, recv_t, t_rel)
+
+    def _new_aircraft(self, sysid: int) -> Aircraft:
+        if self.airframe is not None:
+            name, configured = self.airframe, True
+        else:
+            name, configured = self.config.profile_for(sysid)
+            if not configured:
+                self.warnings.append(
+                    f"sys{sysid} is not in the monitor config; using the default profile {name!r}")
+        ac = Aircraft(sysid, self._profile(name), self.record_series, configured)
+        self.aircraft[sysid] = ac
+        if self.on_new:
+            self.on_new(ac)
+        return ac

@@ -1,0 +1,120 @@
+"""The alarm manager: the only place an alarm is raised or cleared.
+
+Pipelines return ``Verdict``s (a test's H0/H1 decision per step); for each
+(aircraft, pipeline, fault, sensor) the manager keeps one ``AlarmState`` and applies
+
+- raise hysteresis: the verdict must be active for ``raise_after_s`` of the
+  aircraft's time before the alarm is raised (0 = at once);
+- clear hysteresis: inactive for ``clear_after_s`` before it is cleared;
+- latching: a latched alarm is never cleared by the pipeline (only the
+  operator's acknowledgement in the live monitor releases it);
+- staleness: while a pipeline reports stale inputs it raises one
+  ``inputs_stale`` info event; pending raises are forgotten and no fault
+  alarm can be raised; alarms already raised stay raised (we do not know).
+
+The per-pipeline values come from the pipeline's parameters when they have
+``alarm_raise_s`` / ``alarm_clear_s`` / ``alarm_latch`` fields, else the
+defaults below.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+from .events import Event, Verdict
+
+RAISE_AFTER_S = 0.0
+CLEAR_AFTER_S = 5.0
+
+
+@dataclass
+class AlarmState:
+    raised: bool = False
+    active_since: float = math.nan
+    inactive_since: float = math.nan
+    last: Verdict | None = None
+    acknowledged: bool = False
+
+
+@dataclass
+class PipelineAlarms:
+    """Alarm states of one pipeline of one aircraft."""
+
+    sysid: int
+    pipeline: str
+    raise_after_s: float = RAISE_AFTER_S
+    clear_after_s: float = CLEAR_AFTER_S
+    latch: bool = False
+    states: dict[str, AlarmState] = field(default_factory=dict)
+    stale_raised: bool = False
+
+    def update(
+        self, verdicts: list[Verdict], stale: bool, stale_reason: str, t: float, t_rel: float
+    ) -> list[Event]:
+        events: list[Event] = []
+        if stale:
+            if not self.stale_raised:
+                self.stale_raised = True
+                events.append(self._event(t, t_rel, "inputs_stale", stale_reason or "inputs", "raised",
+                                          "info", f"{self.pipeline}: inputs stale ({stale_reason})"))
+            for st in self.states.values():
+                st.active_since = math.nan
+            return events
+        if self.stale_raised:
+            self.stale_raised = False
+            events.append(self._event(t, t_rel, "inputs_stale", stale_reason or "inputs", "cleared",
+                                      "info", f"{self.pipeline}: inputs fresh again"))
+        for v in verdicts:
+            key = f"{v.fault}/{v.sensor}"
+            st = self.states.get(key)
+            if st is None:
+                st = self.states[key] = AlarmState()
+            if v.active:
+                st.inactive_since = math.nan
+                if st.active_since != st.active_since:  # NaN: newly active
+                    st.active_since = t
+                st.last = v
+                if not st.raised and t - st.active_since >= self.raise_after_s:
+                    st.raised = True
+                    st.acknowledged = False
+                    events.append(self._from_verdict(v, t, t_rel, "raised"))
+            else:
+                st.active_since = math.nan
+                if st.raised and not self.latch:
+                    if st.inactive_since != st.inactive_since:
+                        st.inactive_since = t
+                    if t - st.inactive_since >= self.clear_after_s:
+                        st.raised = False
+                        st.inactive_since = math.nan
+                        events.append(self._from_verdict(v, t, t_rel, "cleared", st.last))
+        return events
+
+    def active(self) -> list[tuple[str, AlarmState]]:
+        return [(k, s) for k, s in self.states.items() if s.raised]
+
+    def _from_verdict(self, v: Verdict, t: float, t_rel: float, state: str,
+                      raised_with: Verdict | None = None) -> Event:
+        src = raised_with or v
+        msg = v.message or src.message
+        if state == "cleared":
+            msg = f"cleared: {src.message}" if src.message else "cleared"
+        return Event(t_rel, t, self.sysid, self.pipeline, v.fault, v.sensor or src.sensor, state,
+                     src.severity, msg, dict(v.estimate if state == "raised" else src.estimate),
+                     dict(v.evidence), src.short)
+
+    def _event(self, t: float, t_rel: float, fault: str, sensor: str, state: str, severity: str,
+               message: str, **extra: Any) -> Event:
+        return Event(t_rel, t, self.sysid, self.pipeline, fault, sensor, state, severity, message,
+                     evidence=extra)
+
+
+def alarms_for(sysid: int, pipeline: str, params: Any) -> PipelineAlarms:
+    return PipelineAlarms(
+        sysid,
+        pipeline,
+        raise_after_s=getattr(params, "alarm_raise_s", RAISE_AFTER_S),
+        clear_after_s=getattr(params, "alarm_clear_s", CLEAR_AFTER_S),
+        latch=getattr(params, "alarm_latch", False),
+    )
