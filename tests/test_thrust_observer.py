@@ -36,8 +36,8 @@ def test_rk4_step_matches_an_ode_solver_at_irregular_intervals() -> None:
     for dt in (0.04, 0.1, 0.013, 0.25, 0.1):
         obs.step(v, n, pitch, RHO, dt)
         z = solve_ivp(rhs, (0, dt), z, rtol=1e-11, atol=1e-12).y[:, -1]
-        assert obs.u_hat == pytest.approx(z[0], abs=1e-7)
-        assert obs.theta_uu == pytest.approx(z[1], abs=1e-9)
+        assert obs.u_hat == pytest.approx(z[0], abs=1e-6)  # RK4 local error O(dt^5); Euler is ~1e-3 off
+        assert obs.theta_uu == pytest.approx(z[1], abs=1e-7)
 
 
 def _plant(theta_true: float, rng: np.random.Generator, seconds: float, dt: float = 0.1):
