@@ -20,10 +20,7 @@ def test_thrust_is_bilinear_in_n_and_u() -> None:
     assert MODEL.thrust(n, u, RHO) == pytest.approx(kt * RHO * n**2 * MODEL.prop_diameter**4)  # (1)
 
 
-def test_rk4_step_matches_an_ode_solver_at_irregular_intervals() -> None:
-    obs = ThrustObserver(MODEL, gain=0.5, adaptation_gain=2e-3, theta_uu=-0.03)
-    obs.initialise(40.0)
-    v, n, pitch = 44.0, 75.0, 0.05
+def _reference_rhs(obs: ThrustObserver, v: float, n: float, pitch: float):
     L, k = obs.gain, obs.adaptation_gain
 
     def rhs(_t: float, z: np.ndarray) -> list[float]:
@@ -32,12 +29,33 @@ def test_rk4_step_matches_an_ode_solver_at_irregular_intervals() -> None:
         du = -G * math.sin(pitch) + MODEL.thrust(n, u, RHO) / MODEL.mass + f1 * th + L * (v - u)
         return [du, k * f1 * (v - u)]
 
+    return rhs
+
+
+def _one_step_error(dt: float) -> float:
+    obs = ThrustObserver(MODEL, gain=0.5, adaptation_gain=2e-3, theta_uu=-0.03)
+    obs.initialise(40.0)
+    rhs = _reference_rhs(obs, 44.0, 75.0, 0.05)
+    obs.step(44.0, 75.0, 0.05, RHO, dt)
+    z = solve_ivp(rhs, (0, dt), [40.0, -0.03], rtol=1e-12, atol=1e-13).y[:, -1]
+    return abs(obs.u_hat - z[0])
+
+
+def test_rk4_local_error_is_fifth_order() -> None:
+    ratio = _one_step_error(0.4) / _one_step_error(0.2)
+    assert 20 < ratio < 50  # 2^5 = 32 for RK4 (Euler: 4, midpoint: 8)
+
+
+def test_rk4_follows_an_ode_solver_at_irregular_intervals() -> None:
+    obs = ThrustObserver(MODEL, gain=0.5, adaptation_gain=2e-3, theta_uu=-0.03)
+    obs.initialise(40.0)
+    rhs = _reference_rhs(obs, 44.0, 75.0, 0.05)
     z = np.array([40.0, -0.03])
     for dt in (0.04, 0.1, 0.013, 0.25, 0.1):
-        obs.step(v, n, pitch, RHO, dt)
-        z = solve_ivp(rhs, (0, dt), z, rtol=1e-11, atol=1e-12).y[:, -1]
-        assert obs.u_hat == pytest.approx(z[0], abs=1e-6)  # RK4 local error O(dt^5); Euler is ~1e-3 off
-        assert obs.theta_uu == pytest.approx(z[1], abs=1e-7)
+        obs.step(44.0, 75.0, 0.05, RHO, dt)
+        z = solve_ivp(rhs, (0, dt), z, rtol=1e-12, atol=1e-13).y[:, -1]
+        assert obs.u_hat == pytest.approx(z[0], abs=1e-4)  # Euler would be ~1e-2 off at dt = 0.25
+        assert obs.theta_uu == pytest.approx(z[1], abs=1e-6)
 
 
 def _plant(theta_true: float, rng: np.random.Generator, seconds: float, dt: float = 0.1):
