@@ -39,6 +39,7 @@ CONTRACT_MESSAGES = frozenset({
     "SERVO_OUTPUT_RAW", "NAV_CONTROLLER_OUTPUT", "SCALED_PRESSURE", "AIRSPEED", "WIND",
 })
 MAV_TYPE_GCS = 6
+MAV_AUTOPILOT_INVALID = 8
 _RANGES = {n: (s.lo, s.hi) for n, s in SIGNALS.items()}
 
 
@@ -74,7 +75,7 @@ class Aircraft:
         self.sig = SignalState()
         self.link = LinkStats()
         self.record_series = record_series
-        self.series: dict[str, dict[str, list[tuple[float, float]]]] = {}
+        self.series: dict[str, dict[str, list[float]]] = {}
         self.pipelines: list[Pipeline] = []
         self.alarms: dict[str, PipelineAlarms] = {}
         self.events: list[Event] = []
@@ -83,7 +84,7 @@ class Aircraft:
             p = cls(profile.pipelines[name], profile)
             self.pipelines.append(p)
             self.alarms[name] = alarms_for(sysid, name, profile.pipelines[name])
-            self.series[name] = defaultdict(list)
+            self.series[name] = {"t": [], "t_rel": []}
         self._by_trigger: dict[str, list[Pipeline]] = defaultdict(list)
         for p in self.pipelines:
             for trig in p.triggers:
@@ -204,13 +205,35 @@ class Aircraft:
             self.events.append(ev)
             return [ev]
         if self.record_series:
-            rec = self.series[p.name]
-            for k, v in p.series.items():
-                rec[k].append((t, v))
+            self._record(p, t, t_rel)
         evs = self.alarms[p.name].update(verdicts, p.stale, p.stale_reason, t, t_rel)
         if evs:
             self.events.extend(evs)
         return evs
+
+    def _record(self, p: Pipeline, t: float, t_rel: float) -> None:
+        rec = self.series[p.name]
+        ts = rec["t"]
+        n = len(ts)
+        ts.append(t)
+        rec["t_rel"].append(t_rel)
+        for k, v in p.series.items():
+            col = rec.get(k)
+            if col is None:
+                col = rec[k] = [math.nan] * n
+            elif len(col) < n:
+                col.extend([math.nan] * (n - len(col)))
+            col.append(float(v))
+
+    def series_arrays(self) -> dict[str, dict[str, Any]]:
+        """Recorded series as numpy arrays of equal length per pipeline."""
+        import numpy as np
+
+        out: dict[str, dict[str, Any]] = {}
+        for name, rec in self.series.items():
+            n = len(rec["t"])
+            out[name] = {k: np.asarray(v + [math.nan] * (n - len(v)), dtype=float) for k, v in rec.items()}
+        return out
 
     def _reset_state(self) -> None:
         self.sig.clear()
@@ -278,6 +301,11 @@ class Router:
                     self.gcs.add(sysid)
                     self.ignored["gcs"] += 1
                     return []
+                if msg.autopilot == MAV_AUTOPILOT_INVALID:
+                    self.ignored["not_aircraft"] += 1
+                    return []
+                self._new_aircraft(sysid)
+                return []
             if mtype not in CONTRACT_MESSAGES:
                 self.ignored["not_aircraft"] += 1
                 return []

@@ -1,0 +1,194 @@
+"""``groundfdi check``: replay logs that have a ``NAME.truth.json`` and compare.
+
+Rules (also in docs/check.md):
+
+- A truth fault is **detected** when the same aircraft raises an alarm with
+  the same fault name (isolation is the fault name: ``airspeed_sensor`` vs
+  ``gps`` vs ``propulsion``, ``left_`` vs ``right_elevon_stuck``) at a time
+  in ``[t_start, t_start + detect_within_s]``; an alarm already standing at
+  ``t_start`` counts too. ``detect_within_s`` comes from the truth file,
+  else ``DEFAULT_DETECT_S``.
+- A **false alarm** is any raised critical or warning event whose fault is a
+  diagnosis fault (DESIGN.md's fault names) and that lies outside every truth
+  window of its aircraft with the same fault name, a window being
+  ``[t_start, t_end + CLEAR_GRACE_S]`` (``t_end`` null = to the end). Info
+  events (inputs stale, reboots) never count.
+- A log passes when every truth fault is detected and there is no false
+  alarm. Exit status 1 if any log fails.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .events import FAULTS
+from .replay import replay
+from .sim import truth_path
+
+DEFAULT_DETECT_S = 60.0
+CLEAR_GRACE_S = 30.0
+
+
+@dataclass
+class FaultResult:
+    truth: dict[str, Any]
+    detected: bool
+    delay_s: float | None
+    by: str = ""
+
+    @property
+    def name(self) -> str:
+        f = self.truth
+        return f"sys{f.get('sysid', 1)} {f['fault']} {f.get('kind', '')} @{f['t_start']:.1f}s"
+
+
+@dataclass
+class LogResult:
+    log: str
+    faults: list[FaultResult] = field(default_factory=list)
+    false_alarms: list[dict[str, Any]] = field(default_factory=list)
+    wall_s: float = 0.0
+    error: str = ""
+
+    @property
+    def passed(self) -> bool:
+        return not self.error and all(f.detected for f in self.faults) and not self.false_alarms
+
+
+def load_truth(path: str | Path) -> list[dict[str, Any]]:
+    data = json.loads(Path(path).read_text())
+    faults = data.get("faults", [])
+    if not isinstance(faults, list):
+        raise ValueError(f"{path}: 'faults' must be a list")
+    for i, f in enumerate(faults):
+        for k in ("fault", "t_start"):
+            if k not in f:
+                raise ValueError(f"{path}: faults[{i}] lacks {k!r}")
+    return faults
+
+
+def compare(events: list[dict[str, Any]], truth: list[dict[str, Any]]) -> tuple[list[FaultResult], list[dict]]:
+    raised = [e for e in events if e["state"] == "raised"]
+    results = []
+    for f in truth:
+        sysid = f.get("sysid", 1)
+        t0 = float(f["t_start"])
+        within = f.get("detect_within_s") or DEFAULT_DETECT_S
+        best: dict[str, Any] | None = None
+        for e in raised:
+            if e["sysid"] != sysid or e["fault"] != f["fault"]:
+                continue
+            if t0 <= e["t"] <= t0 + within or (e["t"] < t0 and _standing_at(e, events, t0)):
+                if best is None or e["t"] < best["t"]:
+                    best = e
+        results.append(FaultResult(
+            f, best is not None, None if best is None else max(0.0, best["t"] - t0),
+            "" if best is None else best["pipeline"]))
+    false_alarms = []
+    for e in raised:
+        if e["severity"] not in ("critical", "warning") or e["fault"] not in FAULTS:
+            continue
+        inside = False
+        for f in truth:
+            if f.get("sysid", 1) != e["sysid"] or f["fault"] != e["fault"]:
+                continue
+            end = f.get("t_end")
+            end = math.inf if end is None else float(end) + CLEAR_GRACE_S
+            if float(f["t_start"]) <= e["t"] <= end:
+                inside = True
+                break
+        if not inside:
+            false_alarms.append(e)
+    return results, false_alarms
+
+
+def _standing_at(ev: dict[str, Any], events: list[dict[str, Any]], t: float) -> bool:
+    """Whether alarm ``ev`` (raised before ``t``) is still raised at ``t``."""
+    for e in events:
+        if (e["state"] == "cleared" and e["sysid"] == ev["sysid"] and e["pipeline"] == ev["pipeline"]
+                and e["fault"] == ev["fault"] and ev["t"] <= e["t"] <= t):
+            return False
+    return True
+
+
+def check_log(log: Path, airframe: str | None = None, config: str | Path | None = None) -> LogResult:
+    res = LogResult(str(log))
+    try:
+        truth = load_truth(truth_path(log))
+        rr = replay(log, airframe=airframe, config=config)
+    except Exception as e:  # a broken log or truth file is a failed check, not a crash
+        res.error = f"{type(e).__name__}: {e}"
+        return res
+    res.wall_s = rr.report["wall_s"]
+    res.faults, res.false_alarms = compare(rr.events, truth)
+    return res
+
+
+def find_logs(target: str | Path) -> list[Path]:
+    p = Path(target)
+    if p.is_dir():
+        return sorted(x for x in p.glob("*.tlog") if truth_path(x).is_file())
+    if not p.is_file():
+        raise FileNotFoundError(f"{p}: no such log or directory")
+    if not truth_path(p).is_file():
+        raise FileNotFoundError(f"{p}: no truth file {truth_path(p).name} beside it")
+    return [p]
+
+
+def junit_xml(results: list[LogResult]) -> str:
+    suite = ET.Element("testsuite", name="groundfdi-check")
+    n = fails = 0
+    for r in results:
+        stem = Path(r.log).name
+        if r.error:
+            n += 1
+            fails += 1
+            tc = ET.SubElement(suite, "testcase", classname=stem, name="replay")
+            ET.SubElement(tc, "failure", message=r.error)
+            continue
+        for f in r.faults:
+            n += 1
+            tc = ET.SubElement(suite, "testcase", classname=stem, name=f"detect {f.name}")
+            if f.delay_s is not None:
+                tc.set("time", f"{f.delay_s:.2f}")
+            if not f.detected:
+                fails += 1
+                ET.SubElement(tc, "failure", message="not detected within the allowed delay")
+        n += 1
+        tc = ET.SubElement(suite, "testcase", classname=stem, name="no false alarms")
+        if r.false_alarms:
+            fails += 1
+            msg = "; ".join(f"{e['fault']} at t={e['t']:.1f}s ({e['pipeline']})" for e in r.false_alarms[:5])
+            ET.SubElement(tc, "failure", message=f"{len(r.false_alarms)} false alarm(s): {msg}")
+    suite.set("tests", str(n))
+    suite.set("failures", str(fails))
+    return ET.tostring(suite, encoding="unicode")
+
+
+def results_table(results: list[LogResult]) -> Any:
+    from rich.table import Table
+
+    t = Table(title="groundfdi check")
+    for col in ("log", "truth fault", "detected", "delay s", "by", "false alarms", "result"):
+        t.add_column(col)
+    for r in results:
+        name = Path(r.log).name
+        verdict = "[green]PASS[/]" if r.passed else "[bold red]FAIL[/]"
+        if r.error:
+            t.add_row(name, r.error[:60], "", "", "", "", verdict)
+            continue
+        fa = str(len(r.false_alarms)) if not r.false_alarms else (
+            f"[red]{len(r.false_alarms)}: " + ", ".join(f"{e['fault']}@{e['t']:.0f}s" for e in r.false_alarms[:3])
+            + "[/]")
+        if not r.faults:
+            t.add_row(name, "(fault-free)", "", "", "", fa, verdict)
+        for i, f in enumerate(r.faults):
+            t.add_row(name if i == 0 else "", f.name, "yes" if f.detected else "[red]NO[/]",
+                      "" if f.delay_s is None else f"{f.delay_s:.1f}", f.by, fa if i == 0 else "",
+                      verdict if i == 0 else "")
+    return t

@@ -1,0 +1,224 @@
+"""Cauchy GLRT change detector of Hansen & Blanke, Section VIII, eqs. (39)-(42).
+
+Hypotheses on a window of N pre-whitened residual samples x[n] (39):
+
+    H0: x[n] = w[n]          H1: x[n] = A + w[n]
+
+with w Cauchy distributed (40),  p(x; x0, beta) = beta / (pi ((x - x0)^2 + beta^2)),
+x0 the location and beta the half-width at half-maximum. The GLRT (41)/(42) compares
+the maximised likelihoods, H1 with (x0_hat, beta_hat_1) free, H0 with x0 = 0 and its
+own maximum-likelihood scale beta_hat_0 (DESIGN.md erratum: the paper's denominator
+re-uses the H1 scale). This module returns the *log* ratio
+
+    g = sum_i log p(x_i; x0_hat, beta_hat_1) - sum_i log p(x_i; 0, beta_hat_0)  >= 0,
+
+which is what the Weibull thresholds (43)/(44) are fitted to; g is invariant to the
+scale of the residual because both hypotheses estimate beta.
+
+Cost: the window slides by one sample per call, so the MLE of the previous window is
+an excellent start for the next (Section VIII-D). A couple of safeguarded Newton steps
+per sample (Fisher scoring where the Cauchy likelihood is not locally concave) keep
+the estimates at the optimum; H0's log-likelihood is concave in tau = log beta, so
+its one-dimensional Newton is always safe. All residuals of a pipeline are stacked in
+one (M, N) array so the numpy overhead is paid once for all M tests.
+
+Pre-whitening: the residual is passed through the AR(p) error filter
+e_k = r_k - sum_j phi_j r_{k-j} fitted (Yule-Walker) on fault-free data, so the
+window's samples are close to independent as the likelihood (42) assumes (Fig. 8).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.linalg import solve_toeplitz
+
+
+def fit_ar(x: np.ndarray, order: int) -> np.ndarray:
+    """Yule-Walker AR(``order``) coefficients phi of a (fault-free) residual series.
+
+    A robust autocovariance is used (values clipped at 5 median absolute deviations),
+    because the residuals are heavy-tailed (Cauchy-like).
+    """
+    x = np.asarray(x, dtype=float)
+    x = x[np.isfinite(x)]
+    if order == 0 or x.size <= 4 * order:
+        return np.zeros(order)
+    med = np.median(x)
+    mad = np.median(np.abs(x - med)) or 1.0
+    x = np.clip(x - med, -5 * mad, 5 * mad)
+    n = x.size
+    acov = np.array([x[: n - k] @ x[k:] / n for k in range(order + 1)])
+    if acov[0] <= 0:
+        return np.zeros(order)
+    return solve_toeplitz(acov[:order], acov[1 : order + 1])
+
+
+def whiten(x: np.ndarray, phi: np.ndarray) -> np.ndarray:
+    """Apply the AR error filter to a whole series (first p samples use zero history)."""
+    from scipy.signal import lfilter
+
+    return lfilter(np.concatenate([[1.0], -np.asarray(phi, dtype=float)]), [1.0], np.asarray(x, dtype=float))
+
+
+class PreWhitener:
+    """Streaming AR error filter for M residuals at once: e_k = r_k - sum_j phi_j r_{k-j}."""
+
+    def __init__(self, phi: np.ndarray) -> None:
+        self.phi = np.atleast_2d(np.asarray(phi, dtype=float))  # (M, p)
+        self.hist = np.zeros_like(self.phi)  # r_{k-1} ... r_{k-p}
+        self.count = 0
+
+    def reset(self) -> None:
+        self.hist[:] = 0.0
+        self.count = 0
+
+    def __call__(self, r: np.ndarray) -> np.ndarray:
+        p = self.phi.shape[1]
+        if p == 0:
+            return r
+        e = r - (self.phi * self.hist).sum(axis=1) if self.count >= p else r.copy()
+        self.hist[:, 1:] = self.hist[:, :-1]
+        self.hist[:, 0] = r
+        self.count += 1
+        return e
+
+
+def cauchy_loglik(x: np.ndarray, x0: np.ndarray | float, beta: np.ndarray | float) -> np.ndarray:
+    """sum_i log p(x_i; x0, beta) of (40) along the last axis."""
+    x = np.asarray(x, dtype=float)
+    x0 = np.asarray(x0, dtype=float)[..., None]
+    beta = np.asarray(beta, dtype=float)[..., None]
+    return np.sum(np.log(beta / math.pi) - np.log((x - x0) ** 2 + beta**2), axis=-1)
+
+
+def _h1_newton(w: np.ndarray, x0: np.ndarray, tau: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """One safeguarded Newton step of the H1 log-likelihood in (x0, tau = log beta), rows independent.
+
+    l = N tau - sum log(d^2 + b2),  d = x - x0, b2 = beta^2, s = d^2 + b2:
+      dl/dx0 = sum 2d/s,            dl/dtau = N - sum 2 b2/s
+      d2l/dx0^2 = sum 2(d^2 - b2)/s^2,  d2l/dx0 dtau = -sum 4 d b2/s^2,  d2l/dtau^2 = -sum 4 b2 d^2/s^2
+    Where the Hessian is not negative definite, Fisher scoring (I = diag(N/(2 b2), N/2)) is used.
+    """
+    b2 = np.exp(2.0 * tau)[:, None]
+    d = w - x0[:, None]
+    d2 = d * d
+    inv = 1.0 / (d2 + b2)
+    inv2 = inv * inv
+    g_x = 2.0 * np.sum(d * inv, axis=1)
+    g_t = n - 2.0 * b2[:, 0] * np.sum(inv, axis=1)
+    h_xx = 2.0 * np.sum((d2 - b2) * inv2, axis=1)
+    h_xt = -4.0 * b2[:, 0] * np.sum(d * inv2, axis=1)
+    h_tt = -4.0 * b2[:, 0] * np.sum(d2 * inv2, axis=1)
+    det = h_xx * h_tt - h_xt * h_xt
+    ok = (h_xx < 0.0) & (det > 1e-12 * (h_xx * h_xx + h_tt * h_tt))
+    safe_det = np.where(ok, det, 1.0)
+    dx_newton = -(h_tt * g_x - h_xt * g_t) / safe_det
+    dt_newton = -(-h_xt * g_x + h_xx * g_t) / safe_det
+    beta = np.sqrt(b2[:, 0])
+    dx = np.where(ok, dx_newton, g_x * 2.0 * b2[:, 0] / n)
+    dt = np.where(ok, dt_newton, g_t * 2.0 / n)
+    dx = np.clip(dx, -2.0 * beta, 2.0 * beta)
+    dt = np.clip(dt, -1.0, 1.0)
+    return x0 + dx, tau + dt
+
+
+def _h0_newton(w2: np.ndarray, tau: np.ndarray, n: int) -> np.ndarray:
+    """One Newton step of the H0 (x0 = 0) log-likelihood in tau; it is concave in tau."""
+    b2 = np.exp(2.0 * tau)[:, None]
+    inv = 1.0 / (w2 + b2)
+    g = n - 2.0 * b2[:, 0] * np.sum(inv, axis=1)
+    h = -4.0 * b2[:, 0] * np.sum(w2 * inv * inv, axis=1)
+    return tau + np.clip(-g / np.minimum(h, -1e-12), -1.0, 1.0)
+
+
+def cauchy_mle(x: np.ndarray, x0: float | None = None, iterations: int = 60,
+               fix_location: bool = False) -> tuple[float, float]:
+    """Cauchy MLE (x0_hat, beta_hat) of one sample, from a robust start (median, half IQR)."""
+    x = np.asarray(x, dtype=float)[None, :]
+    n = x.shape[1]
+    q1, med, q3 = np.percentile(x, [25, 50, 75])
+    loc = np.array([0.0 if fix_location else (med if x0 is None else x0)])
+    tau = np.array([math.log(max((q3 - q1) / 2.0, 1e-9))])
+    for _ in range(iterations):
+        if fix_location:
+            tau = _h0_newton((x - loc[0]) ** 2, tau, n)
+        else:
+            loc, tau = _h1_newton(x, loc, tau, n)
+    return float(loc[0]), float(math.exp(tau[0]))
+
+
+class SlidingCauchyGLRT:
+    """GLRT (42) over a sliding window of N samples, for M residuals stacked.
+
+    ``step(x)`` takes the M new (already whitened) samples and returns the M log
+    likelihood ratios g (0 until the window is full). ``location`` and ``scale``
+    are the H1 estimates (x0_hat, beta_hat_1), ``scale0`` the H0 scale.
+    """
+
+    def __init__(self, m: int, window: int, iterations: int = 2) -> None:
+        self.m = m
+        self.n = window
+        self.iterations = iterations
+        self.buf = np.zeros((m, window))
+        self.reset()
+
+    def reset(self) -> None:
+        self.buf[:] = 0.0
+        self.count = 0
+        self.pos = 0
+        self.x0 = np.zeros(self.m)
+        self.tau1 = np.zeros(self.m)
+        self.tau0 = np.zeros(self.m)
+        self.stat = np.zeros(self.m)
+
+    @property
+    def ready(self) -> bool:
+        return self.count >= self.n
+
+    @property
+    def location(self) -> np.ndarray:
+        return self.x0
+
+    @property
+    def scale(self) -> np.ndarray:
+        return np.exp(self.tau1)
+
+    @property
+    def scale0(self) -> np.ndarray:
+        return np.exp(self.tau0)
+
+    def step(self, x: np.ndarray) -> np.ndarray:
+        buf = self.buf
+        buf[:, self.pos] = x
+        self.pos = (self.pos + 1) % self.n
+        self.count += 1
+        n = self.n
+        if self.count < n:
+            return self.stat
+        iters = self.iterations
+        if self.count == n:  # first full window: robust start, iterate to convergence
+            q1, med, q3 = np.percentile(buf, [25, 50, 75], axis=1)
+            self.x0 = med
+            self.tau1 = self.tau0 = np.log(np.maximum((q3 - q1) / 2.0, 1e-9))
+            iters = 40
+        x0, tau1, tau0 = self.x0, self.tau1, self.tau0
+        w2 = buf * buf
+        for _ in range(iters):
+            x0, tau1 = _h1_newton(buf, x0, tau1, n)
+            tau0 = _h0_newton(w2, tau0, n)
+        b1 = np.exp(2.0 * tau1)
+        b0 = np.exp(2.0 * tau0)
+        d = buf - x0[:, None]
+        # l1 - l0 with the -N log(pi) terms cancelled
+        stat = n * (tau1 - tau0) - np.sum(np.log((d * d + b1[:, None]) / (w2 + b0[:, None])), axis=1)
+        # H1 contains H0: a local optimum below H0 means the warm start lost the mode; restart there
+        lost = stat < 0.0
+        if lost.any():
+            x0 = np.where(lost, 0.0, x0)
+            tau1 = np.where(lost, tau0, tau1)
+            stat = np.where(lost, 0.0, stat)
+        self.x0, self.tau1, self.tau0 = x0, tau1, tau0
+        self.stat = stat
+        return stat

@@ -1,0 +1,321 @@
+"""Multiple-model adaptive estimation (MMAE) of stuck elevons: method C of
+Venkataraman et al. (papers/venkataraman-elevon-fdi-comparison.txt, Section 3.3).
+
+Parts, each reusable on its own:
+
+- ``steady_state_gain``: the steady-state Kalman filter of a design model (12)
+  from the discrete Riccati equation (scipy ``solve_discrete_are``; the filter
+  gain K is formed here, not the predictor gain A·K that ``control.dlqe`` returns);
+- ``KalmanBank``: the N filters stacked into block matrices so one step is four
+  small matrix products (filterpy's ``MMAEFilterBank`` is not usable: DESIGN.md);
+- ``LowPassBank``: a per-sample digital Bessel low-pass (scipy ``bessel``) in
+  state-space form, one column per residual channel;
+- ``res_values``: RES_i = e_iᵀ W e_i of (13);
+- ``PosteriorEvaluator``: the modified posterior probability evaluator (14),
+  with the erratum of DESIGN.md (the numerator's prior is p_i(t)), the 0.08 gate
+  (at least two filters above it), the 0.01 floor (clip and renormalise) and the
+  initial probabilities 0.98 / 0.01 / 0.01;
+- ``MMAE``: actuator pre-filter + bank + Bessel + RES + evaluator for the three
+  models nominal / left stuck / right stuck.
+
+Units: the design models work in SI (radians), as the appendix and Q_N, Q_F, R
+do. The residuals are converted to degrees once, before the Bessel filters,
+because the RES weights, the 0.08 gate and the 0.04 gain of (13)-(14) are in
+degrees: a stuck elevon 1° away from its command gives one-step roll-rate
+residuals of a few °/s, i.e. RES of order 1 deg², while in radians RES could
+never reach 0.08 (16 °/s).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import solve_discrete_are
+from scipy.signal import bessel, zpk2ss
+
+from .lateral_model import LEFT, PHI, RIGHT, Actuator, DesignModel, LateralModel, P, design_model
+
+DEG = 180.0 / math.pi
+
+#: model order of the bank: nominal, left stuck, right stuck
+MODELS = ("nominal", "left", "right")
+
+
+@dataclass(frozen=True)
+class SteadyStateFilter:
+    """Steady-state Kalman filter of x⁺ = A x + B u + w, y = C x + v (12).
+
+    ``k`` is the filter (measurement-update) gain: x̂ = x̄ + K (y − C x̄);
+    ``p_prior`` the a-priori error covariance P (solution of the DARE);
+    ``p_post`` = (I − K C) P; ``s`` = C P Cᵀ + R, the innovation covariance (7).
+    """
+
+    k: np.ndarray
+    p_prior: np.ndarray
+    p_post: np.ndarray
+    s: np.ndarray
+
+
+def steady_state_gain(a: np.ndarray, c: np.ndarray, q: np.ndarray, r: np.ndarray) -> SteadyStateFilter:
+    """Solve P = A P Aᵀ − A P Cᵀ (C P Cᵀ + R)⁻¹ C P Aᵀ + Q (the filter DARE, i.e. the
+    control DARE of (Aᵀ, Cᵀ)) and form K = P Cᵀ (C P Cᵀ + R)⁻¹."""
+    p = solve_discrete_are(a.T, c.T, q, r)
+    p = 0.5 * (p + p.T)
+    s = c @ p @ c.T + r
+    k = np.linalg.solve(s, c @ p).T  # P Cᵀ S⁻¹ (S symmetric)
+    p_post = (np.eye(a.shape[0]) - k @ c) @ p
+    return SteadyStateFilter(k, p, p_post, s)
+
+
+class KalmanBank:
+    """N steady-state Kalman filters stepped together.
+
+    The filters' states are stacked, x̂ = [x̂_1; …; x̂_N], with block-diagonal A, C, K
+    and stacked B. One ``step(u_prev, y, p_meas)``:
+
+        x̄ = A x̂ + B u(t−1)                      (prediction, Section 3.3)
+        r_i = y(t) − C_i x̄_i                     (output residual / innovation)
+        e_p,i = p_meas(t) − p̄_i(t)              (roll-rate residual: p is not a
+                                                   measured output of (8), it is
+                                                   compared with the one-step
+                                                   prediction of the p state)
+        x̂ = x̄ + K r
+
+    returns (e_p, r) with e_p of shape (N,) and r of shape (N, 2) = [r, φ] residuals.
+    """
+
+    def __init__(self, models: Sequence[DesignModel], gains: Sequence[np.ndarray]) -> None:
+        sizes = [m.n for m in models]
+        n = sum(sizes)
+        self.offsets = np.cumsum([0, *sizes])[:-1]
+        self.n_filters = len(models)
+        self.a = np.zeros((n, n))
+        self.b = np.zeros((n, 2))
+        self.c = np.zeros((2 * len(models), n))
+        self.k = np.zeros((n, 2 * len(models)))
+        for i, (m, k) in enumerate(zip(models, gains, strict=True)):
+            s = slice(self.offsets[i], self.offsets[i] + m.n)
+            self.a[s, s] = m.a
+            self.b[s] = m.b
+            self.c[2 * i : 2 * i + 2, s] = m.c
+            self.k[s, 2 * i : 2 * i + 2] = k
+        self.p_index = self.offsets + P
+        self.sizes = sizes
+        self.x = np.zeros(n)
+
+    def state(self, i: int) -> np.ndarray:
+        """State estimate x̂_i of filter i (a view)."""
+        return self.x[self.offsets[i] : self.offsets[i] + self.sizes[i]]
+
+    def step(self, u_prev: np.ndarray, y: np.ndarray, p_meas: float) -> tuple[np.ndarray, np.ndarray]:
+        xbar = self.a @ self.x + self.b @ u_prev
+        innov = np.tile(y, self.n_filters) - self.c @ xbar
+        e_p = p_meas - xbar[self.p_index]
+        self.x = xbar + self.k @ innov
+        return e_p, innov.reshape(self.n_filters, 2)
+
+
+class LowPassBank:
+    """Digital Bessel low-pass of order ``order`` and −3 dB bandwidth ``cutoff``
+    [rad/s] at sample rate ``fs`` [Hz], applied per sample to ``channels``
+    independent signals (the paper's fifth-order Bessel residual filters R_A, and
+    the 5 rad/s filters of Section 3.3.2).
+
+    Designed by ``scipy.signal.bessel(..., norm="mag")`` (bilinear, pre-warped),
+    realised in state space z⁺ = F z + G u, y = H z + J u with one state column per
+    channel, which is what ``sosfilt`` computes sample by sample, at a fraction of
+    its per-call cost.
+    """
+
+    def __init__(self, order: int, cutoff: float, fs: float, channels: int) -> None:
+        wn = cutoff / (2.0 * math.pi)
+        if not 0.0 < wn < fs / 2.0:
+            raise ValueError(f"Bessel cutoff {cutoff} rad/s must be below Nyquist ({fs / 2} Hz)")
+        z, p, k = bessel(order, wn, btype="low", analog=False, output="zpk", norm="mag", fs=fs)
+        f, g, h, j = zpk2ss(z, p, k)
+        self.f = f
+        self.g = g[:, 0]
+        self.h = h[0]
+        self.j = float(j[0, 0])
+        self.z = np.zeros((order, channels))
+        # steady state for a unit constant input: z = (I − F)⁻¹ G
+        self._unit_state = np.linalg.solve(np.eye(order) - f, self.g)
+
+    def reset(self, u: np.ndarray | float = 0.0) -> None:
+        """Start in the steady state of the constant input ``u`` (per channel)."""
+        self.z = np.outer(self._unit_state, np.broadcast_to(u, self.z.shape[1]))
+
+    def step(self, u: np.ndarray) -> np.ndarray:
+        y = self.h @ self.z + self.j * u
+        self.z = self.f @ self.z + np.outer(self.g, u)
+        return y
+
+
+def res_values(e_p: np.ndarray, e_r: np.ndarray, e_phi: np.ndarray, w: Sequence[float]) -> np.ndarray:
+    """RES_i = [e_p, e_r, e_φ] W [e_p, e_r, e_φ]ᵀ with diagonal W = diag(w) (13);
+    the paper's W = diag(1, 0, 36) drops the yaw-rate residual and scales up φ."""
+    return w[0] * e_p * e_p + w[1] * e_r * e_r + w[2] * e_phi * e_phi
+
+
+class PosteriorEvaluator:
+    """Modified posterior probability evaluator (14) with DESIGN.md's erratum:
+
+        p_i(t+1) = exp(−g·RES_i(t+1)) p_i(t) / Σ_j exp(−g·RES_j(t+1)) p_j(t)
+
+    g = ``gain`` (0.04). The update runs only when at least ``min_above`` (2) of the
+    RES values exceed ``gate`` (0.08); otherwise the probabilities are held. After
+    each update every probability is kept at or above ``floor`` (0.01) by clipping
+    and renormalising the others (so a model can always come back, the reason the
+    paper gives for the floor). The exponentials are taken relative to the
+    smallest RES, which leaves (14) unchanged and cannot underflow.
+    """
+
+    def __init__(
+        self,
+        priors: Sequence[float],
+        gain: float,
+        gate: float,
+        min_above: int,
+        floor: float,
+    ) -> None:
+        self.priors = np.asarray(priors, float)
+        if self.priors.ndim != 1 or abs(self.priors.sum() - 1.0) > 1e-9 or (self.priors <= 0).any():
+            raise ValueError(f"priors must be positive and sum to 1, got {list(priors)}")
+        if floor * len(self.priors) >= 1.0:
+            raise ValueError("floor too large for the number of models")
+        self.gain = gain
+        self.gate = gate
+        self.min_above = min_above
+        self.floor = floor
+        self.p = self.priors.copy()
+
+    def reset(self) -> None:
+        self.p = self.priors.copy()
+
+    def update(self, res: np.ndarray) -> bool:
+        """Apply (14) to ``res`` if the gate opens; return whether it did."""
+        if int(np.count_nonzero(res > self.gate)) < self.min_above:
+            return False
+        w = np.exp(-self.gain * (res - res.min())) * self.p
+        self.p = apply_floor(w / w.sum(), self.floor)
+        return True
+
+
+def apply_floor(p: np.ndarray, floor: float) -> np.ndarray:
+    """Clip probabilities at ``floor`` and renormalise the unclipped ones so the
+    total stays 1 (repeat while renormalising pushes another one under)."""
+    p = p.copy()
+    clipped = np.zeros(p.shape, bool)
+    for _ in range(len(p)):
+        low = (p < floor) & ~clipped
+        if not low.any():
+            break
+        clipped |= low
+        free = ~clipped
+        p[clipped] = floor
+        p[free] *= (1.0 - floor * clipped.sum()) / p[free].sum()
+    return p
+
+
+@dataclass(frozen=True)
+class MMAESettings:
+    """The numbers of Section 3.3.2 (all from the profile)."""
+
+    q_plant: Sequence[float]  # diag of Q over x¹ = [v, p, r, φ] [SI², per step]
+    q_stuck: float  # random-walk variance of the stuck state [rad², per step]
+    r_meas: Sequence[float]  # diag of R over y = [r, φ] [rad²/s², rad²]
+    delay: float  # τ_f [s]
+    actuator_zeta: float
+    actuator_omega: float  # [rad/s]
+    bessel_order: int
+    bessel_cutoff: float  # [rad/s]
+    weights: Sequence[float]  # diag of W over [p, r, φ] residuals in degrees
+    gate: float  # [deg²]
+    gain: float  # [1/deg²]
+    min_above: int
+    floor: float
+    priors: Sequence[float]  # nominal, left, right
+
+
+class MMAE:
+    """Method C for one aircraft at one sample interval Δt.
+
+    Each ``step(cmd, p, r, phi)`` (commands δl, δr [rad] as last received; p, r
+    [rad/s], φ [rad] measured) runs: the commands through the discrete actuator
+    G_a; the bank of the nominal (10), left-stuck and right-stuck (11) filters;
+    the residuals, converted to degrees, through the Bessel filters; RES (13);
+    the evaluator (14). ``probabilities`` are [p_No, p_l, p_r]; ``stuck_position``
+    the stuck filters' estimates of u(l) [rad].
+    """
+
+    def __init__(self, model: LateralModel, dt: float, settings: MMAESettings) -> None:
+        from .lateral_model import delay_steps
+
+        self.dt = dt
+        self.settings = s = settings
+        self.n_delay = delay_steps(s.delay, dt)
+        self.models = [design_model(model, dt, self.n_delay, st) for st in (None, LEFT, RIGHT)]
+        self.filters = []
+        for m in self.models:
+            q = np.zeros((m.n, m.n))
+            q[np.arange(4), np.arange(4)] = s.q_plant
+            if m.stuck is not None:
+                q[-1, -1] = s.q_stuck
+            self.filters.append(steady_state_gain(m.a, m.c, q, np.diag(s.r_meas)))
+        self.bank = KalmanBank(self.models, [f.k for f in self.filters])
+        self.actuator = Actuator(s.actuator_zeta, s.actuator_omega, dt)
+        # channels: 3 filters x [p, r, φ] residuals
+        self.lowpass = LowPassBank(s.bessel_order, s.bessel_cutoff, 1.0 / dt, 3 * len(self.models))
+        self.evaluator = PosteriorEvaluator(s.priors, s.gain, s.gate, s.min_above, s.floor)
+        self.weights = np.asarray(s.weights, float)
+        self.u_prev = np.zeros(2)
+        self.res = np.zeros(len(self.models))
+        self.residuals = np.zeros((len(self.models), 3))
+        self.updated = False
+
+    @property
+    def probabilities(self) -> np.ndarray:
+        return self.evaluator.p
+
+    @property
+    def stuck_position(self) -> tuple[float, float]:
+        """Estimated stuck positions [rad] of the left- and right-stuck filters."""
+        return float(self.bank.state(1)[-1]), float(self.bank.state(2)[-1])
+
+    def initialise(self, cmd: np.ndarray, p: float, r: float, phi: float) -> None:
+        """Start all filters from the measurements (v = 0, delay chains filled with
+        the current [r, φ], stuck states at the commanded positions), the
+        actuator at rest at ``cmd`` and the Bessel filters at zero residual.
+        The probabilities are kept (``evaluator.reset()`` restarts them)."""
+        self.actuator.reset(cmd)
+        self.u_prev = np.array(cmd, float)
+        for i, m in enumerate(self.models):
+            x = self.bank.state(i)
+            x[:] = 0.0
+            x[P], x[P + 1], x[PHI] = p, r, phi
+            for d in range(m.n_delay):
+                x[4 + 2 * d] = r
+                x[5 + 2 * d] = phi
+            if m.stuck is not None:
+                x[-1] = cmd[m.stuck]
+        self.lowpass.reset(0.0)
+
+    def step(self, cmd: np.ndarray, p: float, r: float, phi: float) -> np.ndarray:
+        """One sample; returns RES (3,). Updates ``probabilities`` if the gate opens."""
+        e_p, innov = self.bank.step(self.u_prev, np.array((r, phi)), p)
+        raw = np.empty((len(self.models), 3))
+        raw[:, 0] = e_p
+        raw[:, 1:] = innov
+        filt = self.lowpass.step(raw.reshape(-1) * DEG).reshape(raw.shape)
+        self.residuals = filt
+        w = self.weights
+        self.res = res_values(filt[:, 0], filt[:, 1], filt[:, 2], w)
+        self.updated = self.evaluator.update(self.res)
+        # u(t) for the next prediction: the actuator position now, from the commands
+        # held before this sample; then this sample's command drives the actuator.
+        self.u_prev = self.actuator.x[0].copy()
+        self.actuator.step(np.asarray(cmd, float))
+        return self.res

@@ -1,0 +1,108 @@
+"""``groundfdi replay``: run a log through the router and pipelines as fast as possible.
+
+The report is the DESIGN.md replay report; it adds ``read_stats`` (records,
+corrupt bytes skipped, unknown messages, truncated tail), per-aircraft
+``link`` counters and ``warnings``. Replaying the same log twice gives the
+same events (only ``wall_s`` and ``realtime_factor`` differ).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .aircraft import Router
+from .events import Event
+from .profile import MonitorConfig, load_monitor_config
+from .telemetry.tlog import ReadStats, read_source
+
+
+@dataclass
+class ReplayResult:
+    report: dict[str, Any]
+    router: Router
+    stats: ReadStats
+    series: dict[int, dict[str, dict[str, Any]]] = field(default_factory=dict)
+
+    @property
+    def events(self) -> list[dict[str, Any]]:
+        return [e for ac in self.report["aircraft"] for e in ac["events"]]
+
+
+def replay(
+    log_path: str | Path,
+    airframe: str | None = None,
+    config: MonitorConfig | str | Path | None = None,
+    record_series: bool = False,
+    sinks: Iterable[Callable[[Event], None]] = (),
+    progress: Callable[[int], None] | None = None,
+    messages: Iterable[tuple[float, Any]] | None = None,
+) -> ReplayResult:
+    """Replay ``log_path`` (a .tlog or any pymavlink connection string)."""
+    cfg = config if isinstance(config, MonitorConfig) else load_monitor_config(config)
+    router = Router(cfg, airframe=airframe, record_series=record_series)
+    stats = ReadStats()
+    sinks = list(sinks)
+    source = messages if messages is not None else read_source(log_path, stats)
+    first: float | None = None
+    last = 0.0
+    n = 0
+    wall0 = time.perf_counter()
+    route = router.route
+    for recv_t, msg in source:
+        if first is None:
+            first = recv_t
+        last = recv_t
+        n += 1
+        events = route(msg, recv_t, recv_t - first)
+        if events and sinks:
+            for ev in events:
+                for s in sinks:
+                    s(ev)
+        if progress is not None and not n & 0x3FFF:
+            progress(n)
+    wall = time.perf_counter() - wall0
+    duration = (last - first) if first is not None else 0.0
+    report: dict[str, Any] = {
+        "log": str(log_path),
+        "first_record_unix": first if first is not None else 0.0,
+        "duration_s": round(duration, 3),
+        "messages": n,
+        "wall_s": round(wall, 4),
+        "realtime_factor": round(duration / wall, 1) if wall > 0 else 0.0,
+        "aircraft": [],
+        "read_stats": stats.as_dict(),
+        "ignored": dict(router.ignored),
+        "warnings": list(router.warnings),
+    }
+    series: dict[int, dict[str, dict[str, Any]]] = {}
+    for sysid in sorted(router.aircraft):
+        ac = router.aircraft[sysid]
+        link = ac.link
+        report["aircraft"].append({
+            "sysid": sysid,
+            "airframe": ac.profile.name,
+            "profile": ac.profile.path,
+            "pipelines": list(ac.profile.run),
+            "events": [e.to_dict() for e in ac.events],
+            "link": {
+                "messages": link.messages,
+                "duplicates": link.duplicates,
+                "out_of_order": link.out_of_order,
+                "reboots": link.reboots,
+                "pipeline_errors": link.pipeline_errors,
+                "rejected_values": dict(ac.sig.rejected),
+                "rates_hz": {k: round(v, 2) for k, v in link.rates().items()},
+            },
+        })
+        if record_series:
+            series[sysid] = ac.series_arrays()
+    return ReplayResult(report, router, stats, series)
+
+
+def write_report(report: dict[str, Any], path: str | Path) -> None:
+    Path(path).write_text(json.dumps(report, indent=1) + "\n")
