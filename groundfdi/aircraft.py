@@ -310,8 +310,6 @@ class Router:
                 self.ignored["not_aircraft"] += 1
                 return []
             ac = self._new_aircraft(sysid)
-        elif msg.get_type() == "HEARTBEAT":
-            return []
         return ac.handle(msg, recv_t, t_rel)
 
     def _new_aircraft(self, sysid: int) -> Aircraft:

@@ -155,22 +155,32 @@ class SlidingCauchyGLRT:
     ``step(x)`` takes the M new (already whitened) samples and returns the M log
     likelihood ratios g (0 until the window is full). ``location`` and ``scale``
     are the H1 estimates (x0_hat, beta_hat_1), ``scale0`` the H0 scale.
+
+    Per sample, ``iterations`` Fisher-scoring steps are taken from the previous
+    window's estimates, H1 and H0 rows stacked in one (2M, N) array: with the
+    Cauchy information I = diag(N/(2 beta^2), N/2) in (x0, tau = log beta),
+
+        x0  += (2 beta^2/N) sum 2 d/s,   tau += (2/N) (N - sum 2 beta^2/s),
+        d = x - x0, s = d^2 + beta^2
+
+    (x0 held at 0 on the H0 rows). The first full window is solved from a robust
+    start (median, half inter-quartile range) to convergence with safeguarded Newton.
     """
 
-    def __init__(self, m: int, window: int, iterations: int = 2) -> None:
+    def __init__(self, m: int, window: int, iterations: int = 1) -> None:
         self.m = m
         self.n = window
         self.iterations = iterations
-        self.buf = np.zeros((m, window))
+        self.buf = np.zeros((2 * m, window))  # rows 0..m-1: H1, rows m..2m-1: H0 (same data)
         self.reset()
 
     def reset(self) -> None:
         self.buf[:] = 0.0
         self.count = 0
         self.pos = 0
-        self.x0 = np.zeros(self.m)
-        self.tau1 = np.zeros(self.m)
-        self.tau0 = np.zeros(self.m)
+        self.loc = np.zeros(2 * self.m)  # H1 locations, then zeros for H0
+        self.tau = np.zeros(2 * self.m)  # H1 log scales, then H0 log scales
+        self.free = np.concatenate([np.ones(self.m), np.zeros(self.m)])
         self.stat = np.zeros(self.m)
 
     @property
@@ -179,46 +189,57 @@ class SlidingCauchyGLRT:
 
     @property
     def location(self) -> np.ndarray:
-        return self.x0
+        return self.loc[: self.m]
 
     @property
     def scale(self) -> np.ndarray:
-        return np.exp(self.tau1)
+        return np.exp(self.tau[: self.m])
 
     @property
     def scale0(self) -> np.ndarray:
-        return np.exp(self.tau0)
+        return np.exp(self.tau[self.m :])
+
+    def _initial_fit(self) -> None:
+        m, n = self.m, self.n
+        data = self.buf[:m]
+        q1, med, q3 = np.percentile(data, [25, 50, 75], axis=1)
+        x0 = med
+        tau1 = tau0 = np.log(np.maximum((q3 - q1) / 2.0, 1e-9))
+        w2 = data * data
+        for _ in range(40):
+            x0, tau1 = _h1_newton(data, x0, tau1, n)
+            tau0 = _h0_newton(w2, tau0, n)
+        self.loc = np.concatenate([x0, np.zeros(m)])
+        self.tau = np.concatenate([tau1, tau0])
 
     def step(self, x: np.ndarray) -> np.ndarray:
+        m, n = self.m, self.n
         buf = self.buf
-        buf[:, self.pos] = x
-        self.pos = (self.pos + 1) % self.n
+        buf[:m, self.pos] = x
+        buf[m:, self.pos] = x
+        self.pos = (self.pos + 1) % n
         self.count += 1
-        n = self.n
         if self.count < n:
             return self.stat
-        iters = self.iterations
-        if self.count == n:  # first full window: robust start, iterate to convergence
-            q1, med, q3 = np.percentile(buf, [25, 50, 75], axis=1)
-            self.x0 = med
-            self.tau1 = self.tau0 = np.log(np.maximum((q3 - q1) / 2.0, 1e-9))
-            iters = 40
-        x0, tau1, tau0 = self.x0, self.tau1, self.tau0
-        w2 = buf * buf
-        for _ in range(iters):
-            x0, tau1 = _h1_newton(buf, x0, tau1, n)
-            tau0 = _h0_newton(w2, tau0, n)
-        b1 = np.exp(2.0 * tau1)
-        b0 = np.exp(2.0 * tau0)
-        d = buf - x0[:, None]
-        # l1 - l0 with the -N log(pi) terms cancelled
-        stat = n * (tau1 - tau0) - np.sum(np.log((d * d + b1[:, None]) / (w2 + b0[:, None])), axis=1)
+        if self.count == n:
+            self._initial_fit()
+        loc, tau, free = self.loc, self.tau, self.free
+        for _ in range(self.iterations):
+            beta = np.exp(tau)
+            b2 = beta * beta
+            d = buf - loc[:, None]
+            inv = 1.0 / (d * d + b2[:, None])
+            loc = loc + free * np.clip((4.0 / n) * b2 * (d * inv).sum(axis=1), -2.0 * beta, 2.0 * beta)
+            tau = tau + np.clip(2.0 - (4.0 / n) * b2 * inv.sum(axis=1), -1.0, 1.0)
+        d = buf - loc[:, None]
+        ll = n * tau - np.log(d * d + np.exp(2.0 * tau)[:, None]).sum(axis=1)  # l + N log(pi)
+        stat = ll[:m] - ll[m:]
         # H1 contains H0: a local optimum below H0 means the warm start lost the mode; restart there
         lost = stat < 0.0
         if lost.any():
-            x0 = np.where(lost, 0.0, x0)
-            tau1 = np.where(lost, tau0, tau1)
+            loc[:m] = np.where(lost, 0.0, loc[:m])
+            tau[:m] = np.where(lost, tau[m:], tau[:m])
             stat = np.where(lost, 0.0, stat)
-        self.x0, self.tau1, self.tau0 = x0, tau1, tau0
+        self.loc, self.tau = loc, tau
         self.stat = stat
         return stat

@@ -23,6 +23,7 @@ Everything here is pure numerics; the numbers come from the profile.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -145,3 +146,131 @@ class Actuator:
     def step(self, u: np.ndarray) -> np.ndarray:
         self.x = self.ad @ self.x + np.outer(self.bd, u)
         return self.x[0]
+
+
+# --------------------------------------------------------------------------------------
+# Synthetic closed-loop flight of the linear models, for tests and benchmarks.
+# (The full simulator with MAVLink output is groundfdi.sim.vireo; this one is the
+# design model itself in closed loop, so its results are a best case.)
+
+
+@dataclass(frozen=True)
+class SyntheticFlight:
+    """Settings of ``simulate_closed_loop`` (angles in radians, SI units)."""
+
+    duration: float = 60.0
+    rate: float = 92.0  # telemetry / controller rate [Hz]
+    substeps: int = 4  # plant integration steps per sample
+    #: roll command schedule: (t_start, φ_cmd) pairs, piecewise constant
+    roll_schedule: tuple[tuple[float, float], ...] = ((0.0, 0.0),)
+    elevator_trim: float = math.radians(-2.0)
+    k_phi: float = 0.5  # roll controller: δa_c = −(k_φ (φ_c − φ) + k_i ∫ − k_p p)
+    k_p: float = 0.05
+    k_i: float = 0.2
+    k_theta: float = 0.4  # pitch controller: δe_c = δe0 + k_θ θ + k_q q
+    k_q: float = 0.04
+    turbulence: tuple[float, float, float] = (0.3, 0.4, 0.08)  # std of v̇, ṗ, ṙ gusts
+    gust_tau: float = 0.3  # [s] Gauss-Markov correlation time of the gusts
+    noise_rate: float = math.radians(0.3)  # gyro noise std [rad/s]
+    noise_angle: float = math.radians(0.1)  # roll-angle noise std [rad]
+    delay: float = 0.05
+    actuator_zeta: float = 0.77
+    actuator_omega: float = 62.8
+    position_limits: tuple[float, float] = (math.radians(-30.0), math.radians(20.0))
+    rate_limit: float = math.radians(338.0)
+    #: stuck fault: (elevon LEFT/RIGHT, t_start, position [rad] or None = where it is)
+    fault: tuple[int, float, float | None] | None = None
+    seed: int = 1
+
+
+def rectangle_schedule(
+    legs: int, leg_s: float, turn_s: float, bank: float, start: float = 0.0
+) -> tuple[tuple[float, float], ...]:
+    """Straight legs of ``leg_s`` separated by banked turns of ``turn_s`` at ``bank``
+    (the rectangular pattern of the paper's test flights, Section 4)."""
+    out: list[tuple[float, float]] = []
+    t = start
+    for _ in range(legs):
+        out.append((t, 0.0))
+        t += leg_s
+        out.append((t, bank))
+        t += turn_s
+    out.append((t, 0.0))
+    return tuple(out)
+
+
+def simulate_closed_loop(
+    model: LateralModel,
+    a_lon: np.ndarray,
+    b_lon: np.ndarray,
+    flight: SyntheticFlight,
+) -> dict[str, np.ndarray]:
+    """Fly the lateral model (16)/(17) and the short-period model (15) in closed loop
+    with simple roll and pitch controllers, the actuators (delay, rate limit, G_a,
+    position limits), Gauss-Markov turbulence and sensor noise.
+
+    Returns arrays sampled at ``flight.rate``: ``t``, measured ``p``, ``r``, ``phi``,
+    commanded ``cmd_left``/``cmd_right`` and true ``pos_left``/``pos_right`` [rad].
+    """
+    f = flight
+    rng = np.random.default_rng(f.seed)
+    dt = 1.0 / f.rate
+    h = dt / f.substeps
+    n = int(round(f.duration * f.rate))
+    ad, bd = zoh(model.a, model.b, h)
+    lon_ad, lon_bd = zoh(np.asarray(a_lon, float), np.asarray(b_lon, float).reshape(2, 1), h)
+    lon_bd = lon_bd[:, 0]
+    act_a = np.array([[0.0, 1.0], [-f.actuator_omega**2, -2 * f.actuator_zeta * f.actuator_omega]])
+    act_ad, act_bd = zoh(act_a, np.array([[0.0], [f.actuator_omega**2]]), h)
+    act_bd = act_bd[:, 0]
+    n_fifo = max(0, int(round(f.delay / h)))
+    gust_phi = math.exp(-h / f.gust_tau)
+    gust_sig = np.asarray(f.turbulence) * math.sqrt(1 - gust_phi**2)
+    lo, hi = f.position_limits
+    sched_t = np.array([s[0] for s in f.roll_schedule])
+    sched_v = np.array([s[1] for s in f.roll_schedule])
+
+    x = np.zeros(4)
+    lon = np.zeros(2)
+    theta = 0.0
+    gust = np.zeros(3)
+    trim = np.array([f.elevator_trim, f.elevator_trim])
+    act = np.vstack([trim, np.zeros(2)])
+    limited = trim.copy()
+    fifo = deque([trim.copy() for _ in range(n_fifo)])
+    integ = 0.0
+    stuck_pos: float | None = None
+    out = {k: np.empty(n) for k in ("t", "p", "r", "phi", "cmd_left", "cmd_right", "pos_left", "pos_right")}
+    for k in range(n):
+        t = k * dt
+        p_m = x[P] + rng.normal(0.0, f.noise_rate)
+        r_m = x[R] + rng.normal(0.0, f.noise_rate)
+        phi_m = x[PHI] + rng.normal(0.0, f.noise_angle)
+        phi_c = sched_v[np.searchsorted(sched_t, t, side="right") - 1]
+        err = phi_c - phi_m
+        integ += err * dt
+        d_a = -(f.k_phi * err + f.k_i * integ - f.k_p * p_m)
+        d_e = f.elevator_trim + f.k_theta * theta + f.k_q * lon[0]
+        cmd = np.clip(np.array([d_e - d_a, d_e + d_a]), lo, hi)
+        for k_name, val in (("t", t), ("p", p_m), ("r", r_m), ("phi", phi_m)):
+            out[k_name][k] = val
+        out["cmd_left"][k], out["cmd_right"][k] = cmd
+        out["pos_left"][k], out["pos_right"][k] = act[0]
+        for _ in range(f.substeps):
+            fifo.append(cmd)
+            delayed = fifo.popleft()
+            limited = limited + np.clip(delayed - limited, -f.rate_limit * h, f.rate_limit * h)
+            act = act_ad @ act + np.outer(act_bd, limited)
+            np.clip(act[0], lo, hi, out=act[0])
+            if f.fault is not None and t >= f.fault[1]:
+                side = f.fault[0]
+                if stuck_pos is None:
+                    stuck_pos = float(act[0, side]) if f.fault[2] is None else f.fault[2]
+                act[0, side] = stuck_pos
+                act[1, side] = 0.0
+            gust = gust_phi * gust + gust_sig * rng.standard_normal(3)
+            x = ad @ x + bd @ act[0]
+            x[:3] += gust * h
+            lon = lon_ad @ lon + lon_bd * (0.5 * (act[0, 0] + act[0, 1]) - f.elevator_trim)
+            theta += lon[0] * h
+    return out

@@ -1,0 +1,219 @@
+"""The ``groundfdi`` command line."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from rich.console import Console
+
+from .profile import ProfileError
+
+
+def _console() -> Console:
+    return Console(stderr=True)
+
+
+def cmd_replay(a: argparse.Namespace) -> int:
+    from .replay import replay, write_report
+    from .sinks import ConsoleSink, JsonlAlarmLog
+
+    con = _console()
+    sinks = [] if a.quiet else [ConsoleSink(con)]
+    log = None
+    if a.alarm_log:
+        log = JsonlAlarmLog(a.alarm_log)
+        sinks.append(log)
+    size = Path(a.log).stat().st_size if Path(a.log).is_file() else 0
+    show = size > 2_000_000 and con.is_terminal and not a.quiet
+    if show:
+        from rich.progress import BarColumn, Progress, TimeRemainingColumn
+
+        est = max(1, size // 45)  # ~45 bytes a record
+        with Progress("[progress.description]{task.description}", BarColumn(), TimeRemainingColumn(),
+                      console=con, transient=True) as prog:
+            task = prog.add_task(Path(a.log).name, total=est)
+            res = replay(a.log, airframe=a.airframe, config=a.config, record_series=bool(a.plot),
+                         sinks=sinks, progress=lambda n: prog.update(task, completed=n))
+    else:
+        res = replay(a.log, airframe=a.airframe, config=a.config, record_series=bool(a.plot), sinks=sinks)
+    if log:
+        log.close()
+    rep = res.report
+    for w in rep["warnings"]:
+        con.print(f"[yellow]warning:[/] {w}")
+    if a.report:
+        write_report(rep, a.report)
+    if a.plot:
+        from .plot import plot_replay
+
+        plot_replay(res, a.plot)
+    rs = rep["read_stats"]
+    bad = rs["bad_crc"] + rs["unknown_msgid"] + rs["truncated_tail"]
+    n_alarms = sum(1 for e in res.events if e["state"] == "raised" and e["severity"] != "info")
+    con.print(
+        f"{rep['messages']} messages, {rep['duration_s']:.0f} s of flight in {rep['wall_s']:.2f} s "
+        f"({rep['realtime_factor']:.0f}x real time); {len(rep['aircraft'])} aircraft, {n_alarms} alarms"
+        + (f"; skipped {bad} bad records, {rs['skipped_bytes']} bytes" if bad or rs["skipped_bytes"] else ""),
+        highlight=False,
+    )
+    return 0
+
+
+def cmd_check(a: argparse.Namespace) -> int:
+    from .check import check_log, find_logs, junit_xml, results_table
+
+    con = Console()
+    logs = find_logs(a.target)
+    if not logs:
+        con.print(f"no logs with truth files under {a.target}")
+        return 1
+    results = [check_log(p, airframe=a.airframe, config=a.config) for p in logs]
+    con.print(results_table(results))
+    if a.junit:
+        Path(a.junit).write_text(junit_xml(results))
+    failed = [r for r in results if not r.passed]
+    con.print(f"{len(results) - len(failed)} passed, {len(failed)} failed", highlight=False)
+    return 1 if failed else 0
+
+
+def cmd_simulate(a: argparse.Namespace) -> int:
+    from .sim import load_scenarios, simulate
+
+    scen = load_scenarios()
+    con = Console()
+    if a.list or (a.scenario is None and not a.all):
+        for name in sorted(scen):
+            con.print(f"{name:34s} {scen[name].doc}", highlight=False)
+        return 0
+    if a.all:
+        out_dir = Path(a.out_dir or "replay_logs")
+        for name in sorted(scen):
+            if not getattr(scen[name], "replay_log", True):
+                continue
+            log, truth = simulate(name, out_dir / f"{name}.tlog", a.seed)
+            con.print(f"{log} ({log.stat().st_size / 1e6:.2f} MB), {truth.name}", highlight=False)
+        return 0
+    if not a.out:
+        raise SystemExit("simulate: --out PATH is required for one scenario")
+    log, truth = simulate(a.scenario, a.out, a.seed)
+    con.print(f"wrote {log} ({log.stat().st_size / 1e6:.2f} MB) and {truth}", highlight=False)
+    return 0
+
+
+def cmd_calibrate(a: argparse.Namespace) -> int:
+    import importlib
+
+    from .profile import find_config
+
+    try:
+        mod = importlib.import_module(f"groundfdi.pipelines.{a.pipeline}")
+    except ImportError:
+        raise SystemExit(f"calibrate: unknown pipeline {a.pipeline!r}") from None
+    fn = getattr(mod, "calibrate", None)
+    if fn is None:
+        raise SystemExit(f"calibrate: pipeline {a.pipeline!r} has no calibration")
+    src = find_config(a.profile)
+    out = Path(a.out) if a.out else src.with_name(src.stem + ".calibrated.toml")
+    text = fn([Path(x) for x in a.logs], src, out, a.pfa_per_hour)
+    Console().print(text, highlight=False)
+    Console().print(f"wrote {out}")
+    return 0
+
+
+def cmd_profile_docs(a: argparse.Namespace) -> int:
+    from .profile.docs import profile_reference
+
+    text = profile_reference()
+    if a.out:
+        Path(a.out).write_text(text)
+    else:
+        sys.stdout.write(text)
+    return 0
+
+
+def cmd_profile_check(a: argparse.Namespace) -> int:
+    from .profile import load_profile
+
+    p = load_profile(a.profile)
+    Console().print(f"{p.path}: ok ({p.name}: pipelines {', '.join(p.run)})", highlight=False)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="groundfdi", description=__doc__)
+    sub = ap.add_subparsers(dest="cmd", required=True)
+
+    r = sub.add_parser("replay", help="replay a .tlog (or any pymavlink source) through the pipelines")
+    r.add_argument("log")
+    r.add_argument("--config", help="monitor.toml (sysid -> profile)")
+    r.add_argument("--airframe", help="profile name in configs/ or a profile path, for every aircraft")
+    r.add_argument("--report", help="write the replay report (JSON) here")
+    r.add_argument("--plot", help="write a PNG of each pipeline's series (needs matplotlib)")
+    r.add_argument("--alarm-log", help="append events to this JSONL file")
+    r.add_argument("-q", "--quiet", action="store_true", help="no per-event lines")
+    r.set_defaults(fn=cmd_replay)
+
+    c = sub.add_parser("check", help="replay logs with NAME.truth.json beside them and compare")
+    c.add_argument("target", help="a .tlog or a directory of them")
+    c.add_argument("--config")
+    c.add_argument("--airframe")
+    c.add_argument("--junit", help="write JUnit XML here")
+    c.set_defaults(fn=cmd_check)
+
+    s = sub.add_parser("simulate", help="write a simulated flight (.tlog + truth)")
+    s.add_argument("scenario", nargs="?")
+    s.add_argument("--out", help="output .tlog path")
+    s.add_argument("--seed", type=int)
+    s.add_argument("--list", action="store_true", help="list the scenarios")
+    s.add_argument("--all", action="store_true", help="regenerate every replay log into --out-dir")
+    s.add_argument("--out-dir", help="directory for --all (default replay_logs)")
+    s.set_defaults(fn=cmd_simulate)
+
+    k = sub.add_parser("calibrate", help="fit a pipeline's thresholds on fault-free logs")
+    k.add_argument("logs", nargs="+")
+    k.add_argument("--pipeline", required=True)
+    k.add_argument("--profile", required=True, help="profile to start from (name or path)")
+    k.add_argument("--out", help="calibrated profile to write (default NAME.calibrated.toml)")
+    k.add_argument("--pfa-per-hour", type=float, default=0.01, help="target false alarms per flight hour")
+    k.set_defaults(fn=cmd_calibrate)
+
+    d = sub.add_parser("profile-docs", help="print (or --out) the profile reference")
+    d.add_argument("--out")
+    d.set_defaults(fn=cmd_profile_docs)
+
+    v = sub.add_parser("profile-check", help="validate a profile")
+    v.add_argument("profile")
+    v.set_defaults(fn=cmd_profile_check)
+
+    try:
+        from .monitor import cli as monitor_cli  # the live monitor and the demo
+
+        monitor_cli.add_commands(sub)
+    except ImportError:
+        pass
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = build_parser()
+    a = ap.parse_args(argv)
+    try:
+        return int(a.fn(a) or 0)
+    except ProfileError as e:
+        _console().print(f"[bold red]profile error:[/] {e}", highlight=False)
+        return 2
+    except (FileNotFoundError, IsADirectoryError, PermissionError) as e:
+        _console().print(f"[bold red]error:[/] {e.filename or e}: {e.strerror or e}", highlight=False)
+        return 2
+    except (KeyError, ValueError) as e:
+        msg = e.args[0] if isinstance(e, KeyError) and e.args else e
+        _console().print(f"[bold red]error:[/] {msg}", highlight=False)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

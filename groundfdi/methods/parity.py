@@ -1,0 +1,103 @@
+"""Parity-space roll-rate residual: method A (the baseline) of Venkataraman et al.
+(papers/venkataraman-elevon-fdi-comparison.txt, Section 3.1, Figure 3).
+
+F_A runs the aileron command open loop through the actuator model and the
+lateral model G_lat (16) at 15.4 m/s and compares the predicted roll rate with
+the measured one:
+
+    ē_p = p̂ − p,        e_p = R_A(s) ē_p,        fault if |e_p| ≥ T_A
+
+- the actuator model G_a acts on each elevon command (δl_c, δr_c): the 0.05 s
+  delay τ_f (a FIFO of n_d = ⌊τ_f/Δt⌋ samples, as the MMAE's delay chain), the
+  rate limit ±338 °/s, the second-order G_a(s) = ω²/(s² + 2ζωs + ω²) and the
+  position limits [−30, +20]°; the predicted virtual aileron is
+  δ̄_a = (δ̄_r − δ̄_l)/2 (minus the profile's aileron trim);
+- G_lat: ẋ = A x + B δ̄_a, x = [v, p, r, φ], discretised by ZOH at Δt; p̂ = x_p;
+- R_A: fifth-order low-pass Bessel, bandwidth 2 rad/s; T_A = 12.5 °/s.
+
+The residual is in °/s (converted once, after ē_p). The limits are applied per
+elevon, where they physically act, rather than to the virtual aileron.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+import numpy as np
+
+from .lateral_model import PHI, P, R, delay_steps, zoh
+from .mmae import DEG, LowPassBank
+
+
+class ParityRollRate:
+    """Method A for one aircraft at sample interval ``dt``; angles in radians."""
+
+    def __init__(
+        self,
+        a_lat: np.ndarray,
+        b_lat: np.ndarray,
+        dt: float,
+        *,
+        actuator_zeta: float,
+        actuator_omega: float,
+        delay: float,
+        position_limits: tuple[float, float],
+        rate_limit: float,
+        bessel_order: int,
+        bessel_cutoff: float,
+        threshold: float,
+        aileron_trim: float = 0.0,
+    ) -> None:
+        self.dt = dt
+        self.ad, bd = zoh(np.asarray(a_lat, float), np.asarray(b_lat, float).reshape(4, 1), dt)
+        self.bd = bd[:, 0]
+        act_a = np.array([[0.0, 1.0], [-actuator_omega**2, -2.0 * actuator_zeta * actuator_omega]])
+        self.act_ad, act_bd = zoh(act_a, np.array([[0.0], [actuator_omega**2]]), dt)
+        self.act_bd = act_bd[:, 0]
+        self.n_delay = delay_steps(delay, dt)
+        self.lo, self.hi = position_limits
+        self.max_step = rate_limit * dt
+        self.aileron_trim = aileron_trim
+        self.threshold = threshold  # °/s
+        self.lowpass = LowPassBank(bessel_order, bessel_cutoff, 1.0 / dt, 1)
+        self.x = np.zeros(4)
+        self.act = np.zeros((2, 2))  # [position; rate] x [left, right]
+        self.limited = np.zeros(2)  # rate-limited command
+        self.fifo: deque[np.ndarray] = deque()
+        self.residual = 0.0
+        self.raw = 0.0
+
+    def initialise(self, cmd: np.ndarray, p: float, r: float, phi: float) -> None:
+        """Start from the measured state (v = 0), the actuators at rest at ``cmd``."""
+        cmd = np.clip(np.asarray(cmd, float), self.lo, self.hi)
+        self.x[:] = 0.0
+        self.x[P], self.x[R], self.x[PHI] = p, r, phi
+        self.act[0] = cmd
+        self.act[1] = 0.0
+        self.limited = cmd.copy()
+        self.fifo = deque([cmd.copy() for _ in range(self.n_delay)])
+        self.lowpass.reset(0.0)
+
+    @property
+    def predicted_p(self) -> float:
+        return float(self.x[P])
+
+    def step(self, cmd: np.ndarray, p: float) -> float:
+        """One sample: returns the filtered residual e_p [°/s]."""
+        self.raw = (self.x[P] - p) * DEG
+        self.residual = float(self.lowpass.step(np.array((self.raw,)))[0])
+        # propagate the model to the next sample with the actuator position now
+        aileron = 0.5 * (self.act[0, 1] - self.act[0, 0]) - self.aileron_trim
+        self.x = self.ad @ self.x + self.bd * aileron
+        self.fifo.append(np.asarray(cmd, float))
+        delayed = self.fifo.popleft()
+        self.limited = self.limited + np.clip(delayed - self.limited, -self.max_step, self.max_step)
+        self.act = self.act_ad @ self.act + np.outer(self.act_bd, self.limited)
+        np.clip(self.act[0], self.lo, self.hi, out=self.act[0])
+        return self.residual
+
+    @property
+    def active(self) -> bool:
+        """|e_p| ≥ T_A (Section 3, "a fault is declared if |e| ≥ T")."""
+        return abs(self.residual) >= self.threshold and math.isfinite(self.residual)
