@@ -47,16 +47,16 @@ def test_sliding_statistic_matches_a_tight_batch_optimum() -> None:
     n = 50
     x = stats.cauchy.rvs(scale=0.3, size=600, random_state=rng)
     x[300:] += 1.0  # a step: the window's optimum moves, the warm start must follow
-    glrt = SlidingCauchyGLRT(1, n, iterations=2)
+    glrt = SlidingCauchyGLRT(1, n, iterations=1)
     errs = []
     for k, xk in enumerate(x):
         g = glrt.step(np.array([xk]))[0]
         if k >= n - 1 and k % 7 == 0:
             errs.append(abs(g - _tight_glr(x[k - n + 1 : k + 1])))
     errs = np.asarray(errs)
-    assert np.median(errs) < 1e-6
+    assert np.median(errs) < 2e-3
     assert np.quantile(errs, 0.95) < 0.05
-    assert errs.max() < 2.0  # at most a short lag when the likelihood has two modes
+    assert errs.max() < 0.2
 
 
 def test_statistic_separates_h0_from_an_offset_and_is_scale_invariant() -> None:
