@@ -29,6 +29,7 @@ never reach 0.08 (16 °/s).
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -110,12 +111,12 @@ class KalmanBank:
         """State estimate x̂_i of filter i (a view)."""
         return self.x[self.offsets[i] : self.offsets[i] + self.sizes[i]]
 
-    def step(self, u_prev: np.ndarray, y: np.ndarray, p_meas: float) -> tuple[np.ndarray, np.ndarray]:
+    def step(self, u_prev: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Predict and update; returns (p̄, r) with p̄ (N,) the predicted p states."""
         xbar = self.a @ self.x + self.b @ u_prev
         innov = np.tile(y, self.n_filters) - self.c @ xbar
-        e_p = p_meas - xbar[self.p_index]
         self.x = xbar + self.k @ innov
-        return e_p, innov.reshape(self.n_filters, 2)
+        return xbar[self.p_index], innov.reshape(self.n_filters, 2)
 
 
 class LowPassBank:
@@ -238,6 +239,9 @@ class MMAESettings:
     min_above: int
     floor: float
     priors: Sequence[float]  # nominal, left, right
+    #: compare the measured p with the p prediction of this many samples ago:
+    #: "delay" = n_d (aligned with the delayed measurements), "one_step" = 0
+    p_alignment: str = "delay"
 
 
 class MMAE:
@@ -271,6 +275,8 @@ class MMAE:
         self.lowpass = LowPassBank(s.bessel_order, s.bessel_cutoff, 1.0 / dt, 3 * len(self.models))
         self.evaluator = PosteriorEvaluator(s.priors, s.gain, s.gate, s.min_above, s.floor)
         self.weights = np.asarray(s.weights, float)
+        self.p_lag = self.n_delay if s.p_alignment == "delay" else 0
+        self._pbar: deque[np.ndarray] = deque(maxlen=self.p_lag + 1)
         self.u_prev = np.zeros(2)
         self.res = np.zeros(len(self.models))
         self.residuals = np.zeros((len(self.models), 3))
@@ -302,10 +308,15 @@ class MMAE:
             if m.stuck is not None:
                 x[-1] = cmd[m.stuck]
         self.lowpass.reset(0.0)
+        self._pbar.clear()
+        for _ in range(self.p_lag + 1):
+            self._pbar.append(np.full(len(self.models), p))
 
     def step(self, cmd: np.ndarray, p: float, r: float, phi: float) -> np.ndarray:
         """One sample; returns RES (3,). Updates ``probabilities`` if the gate opens."""
-        e_p, innov = self.bank.step(self.u_prev, np.array((r, phi)), p)
+        pbar, innov = self.bank.step(self.u_prev, np.array((r, phi)))
+        self._pbar.append(pbar)
+        e_p = p - self._pbar[0]
         raw = np.empty((len(self.models), 3))
         raw[:, 0] = e_p
         raw[:, 1:] = innov

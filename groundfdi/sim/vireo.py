@@ -1,0 +1,618 @@
+"""Vireo flying-wing lateral simulator (stuck elevons), after Venkataraman et al.,
+"Comparison of fault detection and isolation methods for a small unmanned aircraft"
+(papers/venkataraman-elevon-fdi-comparison.txt).
+
+Plant (Appendix, eq. 16/17, trim airspeed V0 = 15.4 m/s): lateral-directional state
+x = [v, p, r, phi] (body side velocity [m/s], roll rate, yaw rate [rad/s], roll angle [rad]),
+
+    x' = A_lat x + B_lat2 [delta_l, delta_r]^T + G_v v_g + G_p p_g          (16), (17)
+
+with B_lat2 = B_lat [-1/2, 1/2] (delta_a = (delta_r - delta_l)/2, Sect. 2.1: delta_l =
+delta_e - delta_a, delta_r = delta_e + delta_a; positive = trailing edge down). v_g, p_g are
+Dryden side-gust velocity and rolling gust; they enter through the aerodynamic columns of
+A_lat (the air-relative side velocity is v - v_g, the air-relative roll rate p - p_g).
+
+Each elevon has the actuator G_a(s) = w_a^2 / (s^2 + 2 z_a w_a s + w_a^2), z_a = 0.77,
+w_a = 62.8 rad/s (Sect. 2.1), position limits [-30, +20] deg and rate limit +-338 deg/s
+(Sect. 3.1), and the whole 0.05 s closed-loop delay sits at the actuator input (Sect. 2.1).
+
+Discretisation: the controller runs at ``control_hz`` (92 Hz like the paper's logs); the
+delayed command is piecewise constant with a switch a fraction f of a tick into each
+tick (0.05 s = 4.6 ticks at 92 Hz), so each tick is two exact zero-order-hold steps of the
+8-state plant+actuator system (matrix exponential). When a conservative bound says an
+actuator could touch its rate or position limit inside a segment, that segment is
+integrated in sub-steps of at most ``max_substep_s`` with the limits applied after each.
+
+Longitudinal motion is not simulated: pitch is the trim attitude theta0 = atan(0.0683)
+(from the phi row of A_lat) and q is the coordinated-turn kinematic rate r tan(phi). The
+symmetric elevon part carries the pitch trim (-1 deg, the centre of the paper's tolerable
+stuck range [-7, +5] deg, Sect. 2.2) plus a turn feed-forward from the short-period model
+(15). A stuck elevon therefore acts on the lateral model only through delta_a.
+
+``simulate_vireo(params)`` is the fast path (numpy arrays at the telemetry rate);
+``fly(params, emitter)`` runs the same simulation and emits the MAVLink messages. Both
+use the same draws for the same seed.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+import scipy.linalg
+import scipy.signal
+
+from ..atmosphere import ias_from_tas, isa_density
+from ..telemetry.encode import MavEmitter, servo_pwm
+from . import T0_UNIX, EmitterFactory, TruthFault, scenario
+
+G = 9.80665
+KT = 0.514444  # m/s per knot
+FT = 0.3048  # m per foot
+
+#: Appendix (16): lateral model at V0 = 15.4 m/s, x = [v, p, r, phi], u = delta_a
+A_LAT = np.array([
+    [-0.574, 1.12, -15.3, 9.78],
+    [-3.99, -11.3, 2.5, 0.0],
+    [0.311, -1.49, -0.944, 0.0],
+    [0.0, 1.0, 0.0683, 0.0],
+])
+B_LAT = np.array([-0.49, -201.0, -9.61, 0.0])
+#: Appendix (17): u = [delta_l, delta_r] through delta_a = [-1/2, 1/2] [delta_l, delta_r]^T
+B_LAT2 = np.outer(B_LAT, [-0.5, 0.5])
+#: Appendix (15): short-period model, x = [q, w], u = delta_e
+A_LON = np.array([[-5.487, -12.86], [13.85, -5.688]])
+B_LON = np.array([-185.7, -24.52])
+#: pitch-rate per elevator at steady state of (15): q_ss / delta_e = -C A^-1 B [1/s]
+Q_PER_ELEVATOR = float(-np.linalg.solve(A_LON, B_LON)[0])
+#: trim pitch attitude: the phi row of A_lat is phi' = p + tan(theta0) r
+THETA0 = math.atan(0.0683)
+#: gust input columns: air-relative side velocity v - v_g (rows v, p, r of column v) and
+#: air-relative roll rate p - p_g (rows p, r of column p; row v's 1.12 is mostly w0, kinematic)
+G_VGUST = -np.array([A_LAT[0, 0], A_LAT[1, 0], A_LAT[2, 0], 0.0])
+G_PGUST = -np.array([0.0, A_LAT[1, 1], A_LAT[2, 1], 0.0])
+
+#: MIL-F-8785C low-altitude wind at 20 ft per turbulence class [knots] (sigma_w = 0.1 W20)
+TURBULENCE_W20_KT: dict[str, float] = {"none": 0.0, "light": 15.0, "moderate": 30.0}
+
+Side = Literal["left", "right"]
+Phase = Literal["any", "level", "turn"]
+
+PHASE_LEVEL, PHASE_TURN, PHASE_OTHER = 0, 1, 2
+
+
+@dataclass(frozen=True)
+class StuckElevon:
+    """One elevon stuck at ``position_deg`` (trailing edge down positive).
+
+    Injected at the first control tick at or after ``t_start`` [s since the first record]
+    where the flight is in ``phase`` ("level": straight leg, wings level at least 3 s
+    after a turn; "turn": established in a banked turn; "any"). From then on the surface
+    is driven to the stuck position by its own servo dynamics and stays there, whatever it
+    is commanded; ``t_end`` (if set) frees it again.
+    """
+
+    side: Side
+    position_deg: float
+    t_start: float = 30.0
+    phase: Phase = "any"
+    t_end: float | None = None
+
+
+@dataclass
+class VireoFlight:
+    """Parameters of one simulated Vireo flight (SI unless the name says deg)."""
+
+    duration_s: float = 120.0
+    seed: int = 1
+    sysid: int = 1
+    control_hz: float = 92.0  # controller and log rate of the paper's Vireo (Sect. 3.3.1)
+    telemetry_hz: float = 92.0  # ATTITUDE / SERVO_OUTPUT_RAW rate; control_hz / integer (e.g. 46)
+    nav_hz: float = 10.0  # NAV_CONTROLLER_OUTPUT
+    hud_hz: float = 4.0  # VFR_HUD
+    gps_hz: float = 5.0  # GPS_RAW_INT and GLOBAL_POSITION_INT
+    boot_s0: float = 60.0  # boot clock at the first record
+    airspeed: float = 15.4  # TAS, the paper's trim speed
+    alt_amsl: float = 300.0
+    height_agl: float = 60.0  # for the turbulence scales
+    lat0: float = 44.95
+    lon0: float = -93.10
+    # actuators (Sect. 2.1, 3.1)
+    delay_s: float = 0.05
+    actuator_zeta: float = 0.77
+    actuator_omega: float = 62.8
+    elevon_min_deg: float = -30.0
+    elevon_max_deg: float = 20.0
+    elevon_rate_deg_s: float = 338.0
+    max_substep_s: float = 0.001
+    # trims and controller
+    elevator_trim_deg: float = -1.0
+    k_phi: float = 6.0  # roll-angle error -> roll-rate demand [1/s]
+    k_p: float = 0.04  # roll-rate error -> aileron [rad per rad/s]
+    k_i: float = 0.05  # integral of roll-rate error -> aileron [rad per rad]
+    integrator_limit_deg: float = 10.0
+    # rectangular pattern
+    leg_a_m: float = 400.0
+    leg_b_m: float = 250.0
+    turn_direction: int = 1  # +1 right-hand pattern, -1 left-hand
+    k_heading: float = 1.0  # heading error -> roll command [rad/rad]
+    roll_max_deg: float = 30.0
+    roll_cmd_rate_deg_s: float = 60.0
+    # turbulence and sensors
+    turbulence: Literal["none", "light", "moderate"] = "light"
+    sigma_rate_deg_s: float = 0.2  # p, q, r (paper's R for r, Sect. 3.3.2)
+    sigma_angle_deg: float = 0.2  # phi, theta (paper's R for phi)
+    sigma_heading_deg: float = 0.5
+    sigma_airspeed: float = 0.3
+    faults: tuple[StuckElevon, ...] = ()
+
+    def __post_init__(self) -> None:
+        ratio = self.control_hz / self.telemetry_hz
+        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise ValueError("telemetry_hz must be control_hz divided by a positive integer")
+        if self.turbulence not in TURBULENCE_W20_KT:
+            raise ValueError(f"turbulence must be one of {sorted(TURBULENCE_W20_KT)}")
+        if self.delay_s < 0:
+            raise ValueError("delay_s must be >= 0")
+
+
+@dataclass
+class VireoRun:
+    """Sampled signals of one flight at the telemetry rate (angles rad, rates rad/s).
+
+    Measured (what the autopilot reports): ``roll pitch yaw p q r airspeed``; commands:
+    ``roll_cmd elevon_left_cmd elevon_right_cmd`` (what SERVO_OUTPUT_RAW carries); truth:
+    ``elevon_left elevon_right`` (surface positions) ``v p_true r_true roll_true yaw_true
+    v_gust p_gust north east``; ``phase`` (0 straight-and-level, 1 banked turn, 2 other).
+    """
+
+    params: VireoFlight
+    t: np.ndarray
+    signals: dict[str, np.ndarray]
+    faults: list[TruthFault] = field(default_factory=list)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.signals[name]
+
+
+def dryden_lateral(v0: float, height_agl: float, turbulence: str, span: float = 0.97
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, float]]:
+    """Continuous Dryden side-gust v_g and rolling-gust p_g shaping filters (MIL-F-8785C).
+
+    Low-altitude scales (h in ft): sigma_w = 0.1 W20, sigma_v = sigma_w / (0.177 +
+    0.000823 h)^0.4, L_v = h / (0.177 + 0.000823 h)^1.2, L_w = h.
+    H_v(s) = sigma_v sqrt(L_v/(pi V)) (1 + sqrt(3) L_v/V s) / (1 + L_v/V s)^2,
+    H_p(s) = sigma_w sqrt(0.8/V) (pi/(4b))^(1/6) / (L_w^(1/3) (1 + 4b/(pi V) s)),
+    driven by white noise of intensity pi (so that the variance of v_g is sigma_v^2).
+    Returns (F, Gw, C, Qc, scales) of the 3-state filter, outputs [v_g, p_g].
+    """
+    w20 = TURBULENCE_W20_KT[turbulence] * KT
+    h_ft = max(height_agl / FT, 10.0)
+    k = 0.177 + 0.000823 * h_ft
+    sigma_w = 0.1 * w20
+    sigma_v = sigma_w / k**0.4
+    l_v = h_ft / k**1.2 * FT
+    l_w = h_ft * FT
+    a = l_v / v0
+    num_v = [sigma_v * math.sqrt(a / math.pi) * math.sqrt(3.0) * a, sigma_v * math.sqrt(a / math.pi)]
+    fv, gv, cv, _ = scipy.signal.tf2ss(num_v, [a * a, 2 * a, 1.0])
+    tau_p = 4 * span / (math.pi * v0)
+    k_p = sigma_w * math.sqrt(0.8 / v0) * (math.pi / (4 * span)) ** (1 / 6) / l_w ** (1 / 3)
+    f = np.zeros((3, 3))
+    f[:2, :2] = fv
+    f[2, 2] = -1.0 / tau_p
+    gw = np.zeros((3, 2))
+    gw[:2, 0] = gv[:, 0]
+    gw[2, 1] = k_p / tau_p
+    c = np.zeros((2, 3))
+    c[0, :2] = cv[0]
+    c[1, 2] = 1.0
+    qc = math.pi * np.eye(2)
+    return f, gw, c, qc, {"sigma_w": sigma_w, "sigma_v": sigma_v, "L_v": l_v, "L_w": l_w}
+
+
+def van_loan(f: np.ndarray, gw: np.ndarray, qc: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact discretisation of x' = F x + Gw w, E[w w^T] = Qc delta: (Phi, Qd) (Van Loan 1978)."""
+    n = f.shape[0]
+    m = np.zeros((2 * n, 2 * n))
+    m[:n, :n] = -f
+    m[:n, n:] = gw @ qc @ gw.T
+    m[n:, n:] = f.T
+    e = scipy.linalg.expm(m * dt)
+    phi = e[n:, n:].T
+    qd = phi @ e[:n, n:]
+    return phi, 0.5 * (qd + qd.T)
+
+
+def _zoh(f: np.ndarray, g: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
+    n, m = g.shape
+    big = np.zeros((n + m, n + m))
+    big[:n, :n] = f
+    big[:n, n:] = g
+    e = scipy.linalg.expm(big * h)
+    return e[:n, :n], e[:n, n:]
+
+
+class VireoPlant:
+    """Lateral plant + two delayed, limited elevon actuators, stepped one control tick at a time.
+
+    State X = [v, p, r, phi, delta_l, delta_l', delta_r, delta_r'], input per segment
+    U = [u_l, u_r, v_g, p_g] (actuator inputs after the delay, gusts held over the tick).
+    ``step(cmd_l, cmd_r, v_g, p_g)`` takes the commands issued at the start of this tick.
+    """
+
+    def __init__(self, p: VireoFlight) -> None:
+        self.T = 1.0 / p.control_hz
+        self.lo = math.radians(p.elevon_min_deg)
+        self.hi = math.radians(p.elevon_max_deg)
+        self.rate = math.radians(p.elevon_rate_deg_s)
+        self.max_substep = p.max_substep_s
+        w, z = p.actuator_omega, p.actuator_zeta
+        fa = np.array([[0.0, 1.0], [-w * w, -2 * z * w]])
+        self.F = np.zeros((8, 8))
+        self.F[:4, :4] = A_LAT
+        self.F[:4, 4] = B_LAT2[:, 0]
+        self.F[:4, 6] = B_LAT2[:, 1]
+        self.F[4:6, 4:6] = fa
+        self.F[6:8, 6:8] = fa
+        self.Gu = np.zeros((8, 4))
+        self.Gu[5, 0] = w * w
+        self.Gu[7, 1] = w * w
+        self.Gu[:4, 2] = G_VGUST
+        self.Gu[:4, 3] = G_PGUST
+        # bounds on the free actuator response from error e0 = delta - u and rate e1:
+        # sup_t |[exp(Fa t)]_ij| (decays within 0.2 s; 5 % margin)
+        ts = np.linspace(0.0, 0.3, 3001)
+        resp = np.array([scipy.linalg.expm(fa * t) for t in ts[::10]])
+        sup = np.abs(resp).max(axis=0) * 1.05
+        self.c_pos = (sup[0, 0], sup[0, 1])
+        self.c_rate = (sup[1, 0], sup[1, 1])
+        # delay: delta(t) input = cmd(t - tau); tau = m T + f T
+        ticks = p.delay_s / self.T
+        self.m = int(math.floor(ticks + 1e-9))
+        self.f = ticks - self.m
+        if self.f < 1e-9:
+            self.f = 0.0
+        self.segments: list[tuple[float, int]] = []  # (length, command lag in ticks)
+        if self.f > 0.0:
+            self.segments.append((self.f * self.T, self.m + 1))
+        self.segments.append(((1.0 - self.f) * self.T, self.m))
+        self._mats: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        for h, _ in self.segments:
+            self._mat(h)
+        trim = math.radians(p.elevator_trim_deg)
+        self.X = np.zeros(8)
+        self.X[4] = self.X[6] = trim
+        self.hist_l = [trim] * (self.m + 2)  # most recent last
+        self.hist_r = [trim] * (self.m + 2)
+        self.stuck: list[float | None] = [None, None]
+        self.substepped = 0
+
+    def _mat(self, h: float) -> tuple[np.ndarray, np.ndarray]:
+        key = round(h, 12)
+        if key not in self._mats:
+            self._mats[key] = _zoh(self.F, self.Gu, h)
+        return self._mats[key]
+
+    def _safe(self, x: np.ndarray, u_l: float, u_r: float) -> bool:
+        for i, u in ((4, u_l), (6, u_r)):
+            e0 = abs(x[i] - u)
+            e1 = abs(x[i + 1])
+            if self.c_rate[0] * e0 + self.c_rate[1] * e1 > self.rate:
+                return False
+            span = self.c_pos[0] * e0 + self.c_pos[1] * e1
+            if u + span > self.hi or u - span < self.lo:
+                return False
+        return True
+
+    def _limit(self, x: np.ndarray) -> None:
+        for i in (4, 6):
+            if x[i + 1] > self.rate:
+                x[i + 1] = self.rate
+            elif x[i + 1] < -self.rate:
+                x[i + 1] = -self.rate
+            if x[i] > self.hi:
+                x[i] = self.hi
+                x[i + 1] = min(x[i + 1], 0.0)
+            elif x[i] < self.lo:
+                x[i] = self.lo
+                x[i + 1] = max(x[i + 1], 0.0)
+
+    def step(self, cmd_l: float, cmd_r: float, v_g: float = 0.0, p_g: float = 0.0,
+             force_substeps: bool = False) -> None:
+        hl, hr = self.hist_l, self.hist_r
+        hl.append(cmd_l)
+        hr.append(cmd_r)
+        del hl[0], hr[0]
+        n = len(hl)
+        x = self.X
+        for h, lag in self.segments:
+            u_l = hl[n - 1 - lag] if self.stuck[0] is None else self.stuck[0]
+            u_r = hr[n - 1 - lag] if self.stuck[1] is None else self.stuck[1]
+            u = np.array([u_l, u_r, v_g, p_g])
+            if not force_substeps and self._safe(x, u_l, u_r):
+                phi, gam = self._mat(h)
+                x = phi @ x + gam @ u
+            else:
+                self.substepped += 1
+                k = max(1, math.ceil(h / self.max_substep - 1e-9))
+                phi, gam = self._mat(h / k)
+                du = gam @ u
+                for _ in range(k):
+                    x = phi @ x + du
+                    self._limit(x)
+        self.X = x
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+def simulate_vireo(p: VireoFlight) -> VireoRun:
+    """Fly ``p`` closed-loop and return the telemetry-rate signals (the fast path).
+
+    Roll controller (cascaded PI, run at ``control_hz`` on the measured phi and p):
+    p_dem = k_phi (phi_cmd - phi), delta_a = -(k_p (p_dem - p) + k_i integral(p_dem - p) dt)
+    (negative because B_lat's delta_a -> p gain is negative), integrator clamped; elevator
+    delta_e = delta_e,trim + q_turn / Q_PER_ELEVATOR with q_turn = (g/V) sin^2(phi)/cos(phi);
+    commands delta_l = delta_e - delta_a, delta_r = delta_e + delta_a clipped to the limits.
+    Pattern: heading hold on the current leg, phi_cmd = clip(k_heading (psi_leg - psi)),
+    rate-limited; after ``leg_a_m`` / ``leg_b_m`` along the leg the leg heading turns 90 deg.
+    """
+    T = 1.0 / p.control_hz
+    n = int(round(p.duration_s * p.control_hz)) + 1
+    dec = int(round(p.control_hz / p.telemetry_hz))
+    ss = np.random.SeedSequence(p.seed)
+    rng_gust, rng_sens, rng_init = (np.random.default_rng(s) for s in ss.spawn(3))
+    plant = VireoPlant(p)
+    V = p.airspeed
+
+    # turbulence: 3-state Dryden filter, exact discretisation at T, started stationary
+    f, gw, cg, qc, _ = dryden_lateral(V, p.height_agl, p.turbulence)
+    phig, qd = van_loan(f, gw, qc, T)
+    if np.any(qd):
+        lq = np.linalg.cholesky(qd + 1e-18 * np.eye(3))
+        p_inf = scipy.linalg.solve_discrete_lyapunov(phig, qd)
+        xg = np.linalg.cholesky(p_inf + 1e-18 * np.eye(3)) @ rng_init.standard_normal(3)
+        wg = rng_gust.standard_normal((n, 3)) @ lq.T
+    else:
+        xg = np.zeros(3)
+        wg = np.zeros((n, 3))
+    sens = rng_sens.standard_normal((n, 7))
+    s_rate = math.radians(p.sigma_rate_deg_s)
+    s_ang = math.radians(p.sigma_angle_deg)
+    s_hdg = math.radians(p.sigma_heading_deg)
+
+    lo, hi = plant.lo, plant.hi
+    trim = math.radians(p.elevator_trim_deg)
+    roll_max = math.radians(p.roll_max_deg)
+    roll_rate = math.radians(p.roll_cmd_rate_deg_s) * T
+    int_lim = math.radians(p.integrator_limit_deg)
+    cos_th = math.cos(THETA0)
+
+    names = ["roll", "pitch", "yaw", "p", "q", "r", "airspeed", "roll_cmd", "elevon_left_cmd",
+             "elevon_right_cmd", "elevon_left", "elevon_right", "v", "p_true", "r_true", "roll_true",
+             "yaw_true", "v_gust", "p_gust", "north", "east", "phase", "stuck_left", "stuck_right"]
+    m_out = (n - 1) // dec + 1
+    out = {k: np.empty(m_out) for k in names}
+
+    psi = 0.0
+    north = east = 0.0
+    leg = 0
+    leg_hdg = 0.0
+    leg_n0 = leg_e0 = 0.0
+    phi_cmd = 0.0
+    integ = 0.0
+    last_turn_t = -1e9
+    pending = list(p.faults)
+    injected: list[TruthFault] = []
+    active: list[tuple[int, StuckElevon]] = []
+    X = plant.X
+    for k in range(n):
+        t = k * T
+        X = plant.X
+        v, pr, rr, phi = X[0], X[1], X[2], X[3]
+        vg = cg[0, 0] * xg[0] + cg[0, 1] * xg[1]
+        pg = xg[2]
+        e = sens[k]
+        phi_m = phi + s_ang * e[0]
+        p_m = pr + s_rate * e[1]
+        r_m = rr + s_rate * e[2]
+        q_true = rr * math.tan(phi)
+        q_m = q_true + s_rate * e[3]
+        th_m = THETA0 + s_ang * e[4]
+        psi_m = _wrap(psi + s_hdg * e[5])
+        as_m = V + p.sigma_airspeed * e[6]
+
+        # pattern logic
+        dn, de = north - leg_n0, east - leg_e0
+        along = dn * math.cos(leg_hdg) + de * math.sin(leg_hdg)
+        if along >= (p.leg_a_m if leg % 2 == 0 else p.leg_b_m):
+            leg += 1
+            leg_hdg = _wrap(leg_hdg + p.turn_direction * math.pi / 2)
+            leg_n0, leg_e0 = north, east
+        herr = _wrap(leg_hdg - psi_m)
+        raw = max(-roll_max, min(roll_max, p.k_heading * herr))
+        phi_cmd += max(-roll_rate, min(roll_rate, raw - phi_cmd))
+        turning = abs(herr) > math.radians(10.0)
+        if turning:
+            last_turn_t = t
+        if turning and abs(phi_m) > 0.6 * roll_max:
+            phase = PHASE_TURN
+        elif not turning and t - last_turn_t >= 3.0 and abs(phi_m) < math.radians(3.0):
+            phase = PHASE_LEVEL
+        else:
+            phase = PHASE_OTHER
+
+        # faults
+        for fl in list(pending):
+            if t >= fl.t_start and (fl.phase == "any" or (fl.phase == "level" and phase == PHASE_LEVEL)
+                                    or (fl.phase == "turn" and phase == PHASE_TURN)):
+                pending.remove(fl)
+                i = 0 if fl.side == "left" else 1
+                active.append((i, fl))
+                plant.stuck[i] = math.radians(fl.position_deg)
+                injected.append(TruthFault(
+                    sysid=p.sysid, pipeline="elevons", fault=f"{fl.side}_elevon_stuck",
+                    kind="stuck", t_start=round(t, 6), t_end=fl.t_end, magnitude=fl.position_deg,
+                    units="deg", sensor=f"elevon_{fl.side}", detect_within_s=9.0,
+                    params={"phase": "level" if phase == PHASE_LEVEL else "turn" if phase == PHASE_TURN
+                            else "other", "requested_phase": fl.phase}))
+        for i, fl in list(active):
+            if fl.t_end is not None and t >= fl.t_end:
+                plant.stuck[i] = None
+                active.remove((i, fl))
+
+        # roll controller (cascaded PI) and elevon mixing
+        p_dem = p.k_phi * (phi_cmd - phi_m)
+        ep = p_dem - p_m
+        integ = max(-int_lim, min(int_lim, integ + p.k_i * ep * T))
+        da = -(p.k_p * ep + integ)
+        ph = max(-1.2, min(1.2, phi_m))
+        de_cmd = trim + (G / V) * math.sin(ph) ** 2 / math.cos(ph) / Q_PER_ELEVATOR
+        dl = max(lo, min(hi, de_cmd - da))
+        dr = max(lo, min(hi, de_cmd + da))
+
+        if k % dec == 0:
+            j = k // dec
+            o = out
+            o["roll"][j] = phi_m
+            o["pitch"][j] = th_m
+            o["yaw"][j] = psi_m
+            o["p"][j] = p_m
+            o["q"][j] = q_m
+            o["r"][j] = r_m
+            o["airspeed"][j] = as_m
+            o["roll_cmd"][j] = phi_cmd
+            o["elevon_left_cmd"][j] = dl
+            o["elevon_right_cmd"][j] = dr
+            o["elevon_left"][j] = X[4]
+            o["elevon_right"][j] = X[6]
+            o["v"][j] = v
+            o["p_true"][j] = pr
+            o["r_true"][j] = rr
+            o["roll_true"][j] = phi
+            o["yaw_true"][j] = psi
+            o["v_gust"][j] = vg
+            o["p_gust"][j] = pg
+            o["north"][j] = north
+            o["east"][j] = east
+            o["phase"][j] = phase
+            o["stuck_left"][j] = plant.stuck[0] is not None
+            o["stuck_right"][j] = plant.stuck[1] is not None
+
+        # propagate one tick
+        plant.step(dl, dr, vg, pg)
+        xg = phig @ xg + wg[k]
+        psi = _wrap(psi + T * rr / (math.cos(phi) * cos_th))
+        north += T * (V * math.cos(psi) - v * math.sin(psi))
+        east += T * (V * math.sin(psi) + v * math.cos(psi))
+
+    tt = np.arange(m_out) * (dec * T)
+    return VireoRun(params=p, t=tt, signals=out, faults=injected)
+
+
+def fly(p: VireoFlight, emitter: MavEmitter, t0_unix: float = T0_UNIX) -> VireoRun:
+    """Simulate ``p`` and emit its telemetry through ``emitter`` (record time t0_unix + t).
+
+    Per telemetry tick: SERVO_OUTPUT_RAW (elevon commands, PWM map: channel 1 left, channel
+    2 right, 1500 us trim, 10 us/deg, sign +1 - the vireo profile's map) then ATTITUDE, both
+    with the same boot time; NAV_CONTROLLER_OUTPUT.nav_roll at ``nav_hz``, VFR_HUD (IAS) at
+    ``hud_hz``, GPS_RAW_INT and GLOBAL_POSITION_INT at ``gps_hz``, HEARTBEAT at 1 Hz.
+    """
+    run = simulate_vireo(p)
+    s = run.signals
+    rho = isa_density(p.alt_amsl)
+    ias_k = ias_from_tas(1.0, rho)
+    lat_m = 1.0 / 111_320.0
+    lon_m = lat_m / math.cos(math.radians(p.lat0))
+    rel_alt = p.height_agl
+    last = {"hb": -1, "nav": -1, "hud": -1, "gps": -1}
+    t_arr = run.t
+    roll, pitch, yaw = s["roll"], s["pitch"], s["yaw"]
+    pp, qq, rr = s["p"], s["q"], s["r"]
+    el, er, rc = s["elevon_left_cmd"], s["elevon_right_cmd"], s["roll_cmd"]
+    for j in range(len(t_arr)):
+        t = float(t_arr[j])
+        tu = t0_unix + t
+        boot = p.boot_s0 + t
+        hb = int(math.floor(t + 1e-9))
+        if hb != last["hb"]:
+            last["hb"] = hb
+            emitter.heartbeat(tu)
+        emitter.servo_output_raw(tu, boot, {1: servo_pwm(float(el[j]), 1500.0, 10.0, 1),
+                                            2: servo_pwm(float(er[j]), 1500.0, 10.0, 1)})
+        emitter.attitude(tu, boot, float(roll[j]), float(pitch[j]), float(yaw[j]),
+                         float(pp[j]), float(qq[j]), float(rr[j]))
+        k = int(math.floor(t * p.nav_hz + 1e-9))
+        if k != last["nav"]:
+            last["nav"] = k
+            emitter.nav_controller_output(tu, float(rc[j]), THETA0, float(yaw[j]))
+        yt = float(s["yaw_true"][j])
+        vv = float(s["v"][j])
+        vn = p.airspeed * math.cos(yt) - vv * math.sin(yt)
+        ve = p.airspeed * math.sin(yt) + vv * math.cos(yt)
+        gs = math.hypot(vn, ve)
+        crs = math.atan2(ve, vn)
+        k = int(math.floor(t * p.hud_hz + 1e-9))
+        if k != last["hud"]:
+            last["hud"] = k
+            emitter.vfr_hud(tu, float(s["airspeed"][j]) * ias_k, gs, float(yaw[j]), 0.45, p.alt_amsl, 0.0)
+        k = int(math.floor(t * p.gps_hz + 1e-9))
+        if k != last["gps"]:
+            last["gps"] = k
+            lat = p.lat0 + float(s["north"][j]) * lat_m
+            lon = p.lon0 + float(s["east"][j]) * lon_m
+            emitter.gps_raw_int(tu, boot, lat, lon, p.alt_amsl, gs, crs)
+            emitter.global_position_int(tu, boot, lat, lon, p.alt_amsl, rel_alt, vn, ve, 0.0, float(yaw[j]))
+    return run
+
+
+# --- scenarios (Table 4 test points: right elevon stuck at -5, -6, -7 deg; left-stuck too) ---
+
+def _scenario(factory: EmitterFactory, seed: int, duration: float, faults: tuple[StuckElevon, ...]
+              ) -> list[TruthFault]:
+    p = VireoFlight(duration_s=duration, seed=seed, faults=faults)
+    run = fly(p, factory(p.sysid))
+    missing = len(faults) - len(run.faults)
+    if missing:
+        raise RuntimeError(f"{missing} fault(s) never found their flight phase")
+    return run.faults
+
+
+@scenario("vireo_nominal", "Vireo flying wing, 2 min rectangular pattern, light turbulence, no fault")
+def _vireo_nominal(factory: EmitterFactory, seed: int) -> list[TruthFault]:
+    return _scenario(factory, seed, 120.0, ())
+
+
+@scenario("vireo_right_stuck_m5_level",
+          "Vireo, right elevon stuck at -5 deg in a straight-and-level leg (Table 4 FLT32/33 -5 deg)")
+def _vireo_right_m5_level(factory: EmitterFactory, seed: int) -> list[TruthFault]:
+    return _scenario(factory, seed, 90.0, (StuckElevon("right", -5.0, 45.0, "level"),))
+
+
+@scenario("vireo_right_stuck_m5_turn", "Vireo, right elevon stuck at -5 deg in a banked turn (Table 4)")
+def _vireo_right_m5_turn(factory: EmitterFactory, seed: int) -> list[TruthFault]:
+    return _scenario(factory, seed, 90.0, (StuckElevon("right", -5.0, 40.0, "turn"),))
+
+
+@scenario("vireo_right_stuck_m6_level", "Vireo, right elevon stuck at -6 deg in a level leg (Table 4 FLT33 T4)")
+def _vireo_right_m6_level(factory: EmitterFactory, seed: int) -> list[TruthFault]:
+    return _scenario(factory, seed, 90.0, (StuckElevon("right", -6.0, 45.0, "level"),))
+
+
+@scenario("vireo_right_stuck_m7_turn", "Vireo, right elevon stuck at -7 deg in a banked turn (Table 4 FLT33 T5/T6)")
+def _vireo_right_m7_turn(factory: EmitterFactory, seed: int) -> list[TruthFault]:
+    return _scenario(factory, seed, 90.0, (StuckElevon("right", -7.0, 40.0, "turn"),))
+
+
+@scenario("vireo_left_stuck_level", "Vireo, left elevon stuck at -5 deg in a straight-and-level leg")
+def _vireo_left_level(factory: EmitterFactory, seed: int) -> list[TruthFault]:
+    return _scenario(factory, seed, 90.0, (StuckElevon("left", -5.0, 45.0, "level"),))
+
+
+@scenario("vireo_left_stuck_turn", "Vireo, left elevon stuck at +3 deg in a banked turn")
+def _vireo_left_turn(factory: EmitterFactory, seed: int) -> list[TruthFault]:
+    return _scenario(factory, seed, 90.0, (StuckElevon("left", 3.0, 40.0, "turn"),))
