@@ -1,0 +1,78 @@
+"""Reset-to-normal test of Hansen & Blanke, Section IX, eqs. (47)-(48).
+
+A residual that crosses zero during a manoeuvre looks normal for an instant; what
+tells it apart from a genuine recovery is its slope. Over a window of N samples
+(t(n), R(n)) the least-squares slope is (47)
+
+    R_dot = (N sum t R - sum t sum R) / (N sum t^2 - (sum t)^2)
+
+(the paper's denominator is printed as N sum t^2 - sum t sum t, the same thing), and
+the residual together with its slope must lie inside the ellipse of fault-free
+behaviour (48)
+
+    R4 = (R / R_t)^2 + (R_dot / R_dot_t)^2 <= 1,
+
+R_t and R_dot_t its half-axes (fitted on fault-free flights). Here R is the window's
+least-squares line evaluated at the newest sample, which moderates the noise in the
+same way as the slope. ``ResetTest.update`` returns R4; the pipeline confirms
+"normal" only when R4 <= 1 for each monitored residual *and* the GLRTs decide H0,
+continuously for a hold time.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def ls_slope(t: np.ndarray, r: np.ndarray) -> tuple[float, float]:
+    """(slope (47), line value at the last t) of a least-squares straight line."""
+    n = t.size
+    st, sr = t.sum(), r.sum()
+    den = n * (t @ t) - st * st
+    if den <= 0.0:
+        return 0.0, float(r.mean()) if n else 0.0
+    slope = (n * (t @ r) - st * sr) / den
+    level = sr / n + slope * (t[-1] - st / n)
+    return float(slope), float(level)
+
+
+class ResetTest:
+    """Ring buffers of (t, R) for M residuals; ``update`` gives R4 (48) for each."""
+
+    def __init__(self, m: int, window: int, r_axis: np.ndarray, slope_axis: np.ndarray) -> None:
+        self.m = m
+        self.n = window
+        self.r_axis = np.asarray(r_axis, dtype=float)
+        self.slope_axis = np.asarray(slope_axis, dtype=float)
+        self.t = np.zeros(window)
+        self.r = np.zeros((m, window))
+        self.count = 0
+        self.pos = 0
+        self.slope = np.zeros(m)
+        self.level = np.zeros(m)
+        self.r4 = np.full(m, np.inf)
+
+    def reset(self) -> None:
+        self.count = 0
+        self.pos = 0
+        self.r4[:] = np.inf
+
+    def push(self, t: float, r: np.ndarray) -> None:
+        self.t[self.pos] = t
+        self.r[:, self.pos] = r
+        self.pos = (self.pos + 1) % self.n
+        self.count += 1
+
+    def update(self) -> np.ndarray:
+        """R4 of (48) per residual over the current window (inf until it is full)."""
+        if self.count < self.n:
+            self.r4[:] = np.inf
+            return self.r4
+        order = np.roll(np.arange(self.n), -self.pos)
+        t = self.t[order]
+        t = t - t[-1]
+        for i in range(self.m):
+            s, lvl = ls_slope(t, self.r[i, order])
+            self.slope[i], self.level[i] = s, lvl
+        self.r4 = (self.level / self.r_axis) ** 2 + (self.slope / self.slope_axis) ** 2
+        return self.r4

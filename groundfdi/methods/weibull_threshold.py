@@ -1,0 +1,152 @@
+"""Thresholds for GLRT statistics from Weibull fits, Hansen & Blanke (43)-(44) and Fig. 10.
+
+Under H0 the GLRT statistic x is fitted by a Weibull distribution (43)
+
+    P(x; b_w, k_w) = 1 - exp(-(x / b_w)^k_w),   b_w scale, k_w shape,
+
+and the threshold for a false-alarm probability P_FA per decision is (44)
+
+    gamma = b_w (-ln P_FA)^(1/k_w).
+
+Fig. 10: k_w is nearly the same from flight to flight while b_w follows the
+weather. So each calibration flight gets its own fit; the pooled shape is the
+fit of all flights' statistics each divided by its own b_w (the "per-flight scale
+normalisation"), and the design scale is either the largest flight's b_w (a fixed
+threshold safe in the roughest calibration weather) or, for the weather-following
+threshold, a power law b_w(s) = b_ref (s / s_ref)^kappa in an online disturbance
+index s fitted across the flights.
+
+Per-hour rates: the statistic is computed on a sliding window of T_w seconds, so
+consecutive values are strongly dependent; an hour is counted as 3600 / T_w
+independent decisions, P_FA = pfa_per_hour * T_w / 3600.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import stats
+
+EULER_GAMMA = 0.5772156649015329
+
+
+def threshold(b_w: float, k_w: float, p_fa: float) -> float:
+    """gamma of (44)."""
+    return b_w * (-math.log(p_fa)) ** (1.0 / k_w)
+
+
+def exceedance(x: float, b_w: float, k_w: float) -> float:
+    """Right tail Q(x; b_w, k_w) = 1 - P(x; b_w, k_w) of (43)."""
+    return math.exp(-((max(x, 0.0) / b_w) ** k_w))
+
+
+def p_fa_per_decision(pfa_per_hour: float, window_s: float) -> float:
+    """Per-decision P_FA for a per-hour rate, counting 3600 / T_w independent decisions an hour."""
+    return min(pfa_per_hour * window_s / 3600.0, 0.5)
+
+
+@dataclass
+class WeibullFit:
+    k: float  # shape k_w
+    b: float  # scale b_w
+    n: int  # samples fitted
+    n_eff: float  # effective independent samples (for the confidence bounds)
+    k_ci: tuple[float, float]
+    b_ci: tuple[float, float]
+
+
+def fit_weibull(x: np.ndarray, n_eff: float | None = None, conf: float = 0.99) -> WeibullFit:
+    """MLE of (43) with ``scipy.stats.weibull_min.fit`` (location fixed at 0).
+
+    Confidence bounds are asymptotic, from the Weibull Fisher information per sample
+    (shape k, scale b):  I_kk = (pi^2/6 + (1 - g)^2)/k^2,  I_bb = k^2/b^2,
+    I_kb = -(1 - g)/b  (g Euler's constant), scaled by ``n_eff`` independent samples
+    (the sliding-window statistic is autocorrelated, so n_eff < n).
+    """
+    x = np.asarray(x, dtype=float)
+    x = x[np.isfinite(x)]
+    x = np.maximum(x, 1e-6)
+    k, _, b = stats.weibull_min.fit(x, floc=0.0)
+    n = x.size
+    ne = float(n if n_eff is None else max(min(n_eff, n), 2.0))
+    one_g = 1.0 - EULER_GAMMA
+    info = np.array([[(math.pi**2 / 6 + one_g**2) / k**2, -one_g / b], [-one_g / b, k**2 / b**2]]) * ne
+    cov = np.linalg.inv(info)
+    z = stats.norm.ppf(0.5 + conf / 2)
+    sk, sb = math.sqrt(cov[0, 0]), math.sqrt(cov[1, 1])
+    return WeibullFit(float(k), float(b), n, ne, (k - z * sk, k + z * sk), (b - z * sb, b + z * sb))
+
+
+def pooled_shape(flights: list[np.ndarray], scales: list[float]) -> WeibullFit:
+    """Shape k_w of all flights pooled after dividing each by its own scale b_w (Fig. 10)."""
+    pooled = np.concatenate([np.asarray(f, dtype=float) / b for f, b in zip(flights, scales, strict=True)])
+    return fit_weibull(pooled)
+
+
+def fit_weather_law(scales: list[float], index: list[float]) -> tuple[float, float, float]:
+    """Least-squares power law log b_w = log b_ref + kappa log(s / s_ref) across flights.
+
+    Returns (b_ref, s_ref, kappa) with s_ref the median index; kappa is clipped at 0
+    (a rougher sky never lowers the threshold) and is 0 with fewer than 3 flights.
+    """
+    b = np.log(np.asarray(scales, dtype=float))
+    s = np.asarray(index, dtype=float)
+    s_ref = float(np.median(s))
+    if len(b) < 3 or np.ptp(np.log(s)) < 1e-6:
+        return float(np.exp(b.max())), s_ref, 0.0
+    ls = np.log(s / s_ref)
+    kappa, intercept = np.polyfit(ls, b, 1)
+    kappa = max(float(kappa), 0.0)
+    # the reference scale covers every calibration flight at its own index (upper envelope)
+    b_ref = float(np.exp(np.max(b - kappa * ls)))
+    return b_ref, s_ref, kappa
+
+
+class WeatherFollowingThreshold:
+    """gamma(t) = b_ref * clip(s(t)/s_ref, lo, hi)^kappa * (-ln P_FA)^(1/k_w).
+
+    ``s`` is an online disturbance index a pitot fault does not inflate (the
+    pipeline uses the RMS of the vertical specific force about its running mean).
+    With kappa = 0 it is the fixed threshold (44).
+    """
+
+    def __init__(self, b_ref: float, k_w: float, p_fa: float, s_ref: float, kappa: float,
+                 ratio_lo: float = 0.5, ratio_hi: float = 4.0) -> None:
+        self.base = threshold(b_ref, k_w, p_fa)
+        self.s_ref = s_ref
+        self.kappa = kappa
+        self.lo, self.hi = ratio_lo, ratio_hi
+
+    def __call__(self, s: float) -> float:
+        if self.kappa == 0.0 or not s > 0.0:
+            return self.base
+        return self.base * min(max(s / self.s_ref, self.lo), self.hi) ** self.kappa
+
+
+class RunningRMS:
+    """RMS of a signal about its own exponentially weighted mean, time constant ``tau`` [s].
+
+    The disturbance index for the weather-following threshold: vertical specific
+    force fluctuates with turbulence whatever the pitot reads.
+    """
+
+    def __init__(self, tau: float) -> None:
+        self.tau = tau
+        self.mean = math.nan
+        self.var = 0.0
+
+    def update(self, x: float, dt: float) -> float:
+        if not math.isfinite(self.mean):
+            self.mean = x
+            return 0.0
+        w = min(max(dt, 0.0) / self.tau, 1.0)
+        d = x - self.mean
+        self.mean += w * d
+        self.var += w * (d * d - self.var)
+        return math.sqrt(self.var)
+
+    @property
+    def value(self) -> float:
+        return math.sqrt(self.var)
