@@ -21,6 +21,7 @@ as columns), so one call propagates every sigma point.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -54,23 +55,22 @@ def f_kin(x: np.ndarray, u: np.ndarray) -> np.ndarray:
     (ca = cos(alpha), sb = sin(beta), ...).
     """
     V = x[0]
-    ang = x[1:5]
-    s = np.sin(ang)
-    c = np.cos(ang)
-    sa, sb, sp, st = s[0], s[1], s[2], s[3]
-    ca, cb, cp, ct = c[0], c[1], c[2], c[3]
-    ax, ay, az, p, q, r = u
+    s = np.sin(x[1:5])
+    c = np.cos(x[1:5])
+    sa, sb, sp, st = s
+    ca, cb, cp, ct = c
+    ax, ay, az, p, q, r = u.tolist()  # Python floats: cheaper than numpy scalars here
+    gct = G0 * ct
     Fx = ax - G0 * st
-    Fy = ay + G0 * sp * ct
-    Fz = az + G0 * cp * ct
+    Fy = ay + gct * sp
+    Fz = az + gct * cp
     Fx_ca = Fx * ca
     Fz_sa = Fz * sa
-    inv_v = 1.0 / V
     qs_rc = q * sp + r * cp
     out = np.empty_like(x)
     out[0] = (Fx_ca + Fz_sa) * cb + Fy * sb
-    out[1] = (Fz * ca - Fx * sa) * inv_v / cb + q - (p * ca + r * sa) * sb / cb
-    out[2] = (Fy * cb - (Fx_ca + Fz_sa) * sb) * inv_v + p * sa - r * ca
+    out[1] = ((Fz * ca - Fx * sa) / V - (p * ca + r * sa) * sb) / cb + q
+    out[2] = (Fy * cb - (Fx_ca + Fz_sa) * sb) / V + p * sa - r * ca
     out[3] = p + qs_rc * st / ct
     out[4] = q * cp - r * sp
     out[5] = qs_rc / ct
@@ -92,9 +92,9 @@ def noise_matrix(x: np.ndarray) -> np.ndarray:
     (tb = tan(beta), tt = tan(theta)). Row 1 column 2 is ``-sin(beta)``; the paper prints
     ``-sin(alpha)cos(beta)`` (DESIGN.md errata).
     """
-    V, a, b, phi, th = float(x[0]), float(x[1]), float(x[2]), float(x[3]), float(x[4])
-    sa, ca, sb, cb = np.sin(a), np.cos(a), np.sin(b), np.cos(b)
-    sp, cp, st, ct = np.sin(phi), np.cos(phi), np.sin(th), np.cos(th)
+    V, a, b, phi, th = x[:5].tolist()
+    sa, ca, sb, cb = math.sin(a), math.cos(a), math.sin(b), math.cos(b)
+    sp, cp, st, ct = math.sin(phi), math.cos(phi), math.sin(th), math.cos(th)
     tb, tt = sb / cb, st / ct
     return np.array(
         [

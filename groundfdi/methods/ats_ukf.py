@@ -284,11 +284,13 @@ class AtsUkf:
         (64)."""
         n = self.config.window
         g2 = gamma[:P_FAULTS] ** 2
-        for i in range(P_FAULTS):
-            if not air[i]:
-                continue
-            self._buf[self._cnt[i] % n, i] = g2[i]
-            self._cnt[i] += 1
+        if air.all() and self._cnt[0] == self._cnt[1] == self._cnt[2]:
+            self._buf[self._cnt[0] % n] = g2
+            self._cnt += 1
+        else:
+            for i in np.flatnonzero(air):
+                self._buf[self._cnt[i] % n, i] = g2[i]
+                self._cnt[i] += 1
         cnt = np.minimum(self._cnt, n)
         C = self._buf.sum(axis=0) / np.maximum(cnt, 1)
         self.dC = C - self._C_prev  # (64)
