@@ -19,7 +19,7 @@ def test_shipped_profiles_load(name):
 
 def test_monitor_config_loads_and_maps_sysids():
     cfg = load_monitor_config(ROOT / "configs" / "monitor.toml")
-    for sysid, entry in cfg.aircraft.items():
+    for entry in cfg.aircraft.values():
         assert load_profile(entry.profile).name
     prof, configured = cfg.profile_for(250)
     assert not configured and prof == cfg.default_profile
