@@ -248,8 +248,8 @@ def test_reallife_vane_model() -> None:
     V, a, b = fl.x[:, 0], fl.x[:, 1], fl.x[:, 2]
     p, q, r = fl.u[:, 3], fl.u[:, 4], fl.u[:, 5]
     np.testing.assert_allclose(fl.y_m[:, 1], vm.c_alpha0 + (1 + vm.c_up) * a + vm.x_alpha * q / V)
-    np.testing.assert_allclose(fl.y_m[:, 2], vm.c_beta0 + (1 + vm.c_si) * b - vm.x_beta * r / V,
-                               atol=1e-15)
+    np.testing.assert_allclose(fl.y_m[:, 2], vm.c_beta0 + (1 + vm.c_si) * b - vm.x_beta * r / V
+                               + vm.z_beta * p / V, atol=1e-15)
     assert np.abs(fl.y_m[:, 1] - a).min() > 0.005  # visibly different from (20)
 
 
