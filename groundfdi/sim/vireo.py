@@ -74,6 +74,11 @@ THETA0 = math.atan(0.0683)
 G_VGUST = -np.array([A_LAT[0, 0], A_LAT[1, 0], A_LAT[2, 0], 0.0])
 G_PGUST = -np.array([0.0, A_LAT[1, 1], A_LAT[2, 1], 0.0])
 
+#: PWM map of the elevon commands in SERVO_OUTPUT_RAW (configs/vireo.toml carries the same):
+#: us = trim + sign * deg * us_per_deg
+PWM_CHANNEL_LEFT, PWM_CHANNEL_RIGHT = 1, 2
+PWM_TRIM_US, PWM_US_PER_DEG, PWM_SIGN = 1500.0, 10.0, 1
+
 #: MIL-F-8785C low-altitude wind at 20 ft per turbulence class [knots] (sigma_w = 0.1 W20)
 TURBULENCE_W20_KT: dict[str, float] = {"none": 0.0, "light": 15.0, "moderate": 30.0}
 
@@ -196,8 +201,11 @@ def dryden_lateral(v0: float, height_agl: float, turbulence: str, span: float = 
     l_v = h_ft / k**1.2 * FT
     l_w = h_ft * FT
     a = l_v / v0
-    num_v = [sigma_v * math.sqrt(a / math.pi) * math.sqrt(3.0) * a, sigma_v * math.sqrt(a / math.pi)]
-    fv, gv, cv, _ = scipy.signal.tf2ss(num_v, [a * a, 2 * a, 1.0])
+    # H_v in controllable canonical form: (c1 s + c0) / (s^2 + (2/a) s + 1/a^2)
+    gain_v = sigma_v * math.sqrt(a / math.pi)
+    fv = np.array([[0.0, 1.0], [-1.0 / a**2, -2.0 / a]])
+    gv = np.array([[0.0], [1.0]])
+    cv = np.array([[gain_v / a**2, gain_v * math.sqrt(3.0) / a]])
     tau_p = 4 * span / (math.pi * v0)
     k_p = sigma_w * math.sqrt(0.8 / v0) * (math.pi / (4 * span)) ** (1 / 6) / l_w ** (1 / 3)
     f = np.zeros((3, 3))
@@ -394,7 +402,7 @@ def simulate_vireo(p: VireoFlight) -> VireoRun:
 
     names = ["roll", "pitch", "yaw", "p", "q", "r", "airspeed", "roll_cmd", "elevon_left_cmd",
              "elevon_right_cmd", "elevon_left", "elevon_right", "v", "p_true", "r_true", "roll_true",
-             "yaw_true", "v_gust", "p_gust", "north", "east", "phase", "stuck_left", "stuck_right"]
+             "yaw_true", "v_gust", "p_gust", "north", "east", "nav_bearing", "phase", "stuck_left", "stuck_right"]
     m_out = (n - 1) // dec + 1
     out = {k: np.empty(m_out) for k in names}
 
@@ -499,6 +507,7 @@ def simulate_vireo(p: VireoFlight) -> VireoRun:
             o["p_gust"][j] = pg
             o["north"][j] = north
             o["east"][j] = east
+            o["nav_bearing"][j] = leg_hdg
             o["phase"][j] = phase
             o["stuck_left"][j] = plant.stuck[0] is not None
             o["stuck_right"][j] = plant.stuck[1] is not None
@@ -542,14 +551,15 @@ def fly(p: VireoFlight, emitter: MavEmitter, t0_unix: float = T0_UNIX) -> VireoR
         if hb != last["hb"]:
             last["hb"] = hb
             emitter.heartbeat(tu)
-        emitter.servo_output_raw(tu, boot, {1: servo_pwm(float(el[j]), 1500.0, 10.0, 1),
-                                            2: servo_pwm(float(er[j]), 1500.0, 10.0, 1)})
+        emitter.servo_output_raw(tu, boot, {
+            PWM_CHANNEL_LEFT: servo_pwm(float(el[j]), PWM_TRIM_US, PWM_US_PER_DEG, PWM_SIGN),
+            PWM_CHANNEL_RIGHT: servo_pwm(float(er[j]), PWM_TRIM_US, PWM_US_PER_DEG, PWM_SIGN)})
         emitter.attitude(tu, boot, float(roll[j]), float(pitch[j]), float(yaw[j]),
                          float(pp[j]), float(qq[j]), float(rr[j]))
         k = int(math.floor(t * p.nav_hz + 1e-9))
         if k != last["nav"]:
             last["nav"] = k
-            emitter.nav_controller_output(tu, float(rc[j]), THETA0, float(yaw[j]))
+            emitter.nav_controller_output(tu, float(rc[j]), THETA0, float(s["nav_bearing"][j]))
         yt = float(s["yaw_true"][j])
         vv = float(s["v"][j])
         vn = p.airspeed * math.cos(yt) - vv * math.sin(yt)
@@ -572,47 +582,41 @@ def fly(p: VireoFlight, emitter: MavEmitter, t0_unix: float = T0_UNIX) -> VireoR
 
 # --- scenarios (Table 4 test points: right elevon stuck at -5, -6, -7 deg; left-stuck too) ---
 
-def _scenario(factory: EmitterFactory, seed: int, duration: float, faults: tuple[StuckElevon, ...]
-              ) -> list[TruthFault]:
-    p = VireoFlight(duration_s=duration, seed=seed, faults=faults)
-    run = fly(p, factory(p.sysid))
-    missing = len(faults) - len(run.faults)
-    if missing:
-        raise RuntimeError(f"{missing} fault(s) never found their flight phase")
-    return run.faults
+#: name -> (doc, duration [s], faults); fault-free lead-in >= 40 s, >= 35 s after the fault
+VIREO_SCENARIOS: dict[str, tuple[str, float, tuple[StuckElevon, ...]]] = {
+    "vireo_nominal": (
+        "Vireo flying wing, 2 min rectangular pattern, light turbulence, no fault", 120.0, ()),
+    "vireo_right_stuck_m5_level": (
+        "Vireo, right elevon stuck at -5 deg in a straight-and-level leg (Table 4, -5 deg points)",
+        90.0, (StuckElevon("right", -5.0, 45.0, "level"),)),
+    "vireo_right_stuck_m5_turn": (
+        "Vireo, right elevon stuck at -5 deg in a banked turn (Table 4, -5 deg points)",
+        90.0, (StuckElevon("right", -5.0, 40.0, "turn"),)),
+    "vireo_right_stuck_m6_level": (
+        "Vireo, right elevon stuck at -6 deg in a straight-and-level leg (Table 4 FLT33 T4)",
+        90.0, (StuckElevon("right", -6.0, 45.0, "level"),)),
+    "vireo_right_stuck_m7_turn": (
+        "Vireo, right elevon stuck at -7 deg in a banked turn (Table 4 FLT33 T5/T6)",
+        90.0, (StuckElevon("right", -7.0, 40.0, "turn"),)),
+    "vireo_left_stuck_level": (
+        "Vireo, left elevon stuck at -5 deg in a straight-and-level leg", 90.0,
+        (StuckElevon("left", -5.0, 45.0, "level"),)),
+    "vireo_left_stuck_turn": (
+        "Vireo, left elevon stuck at +3 deg in a banked turn (inside the tolerable [-7, +5] deg)", 90.0,
+        (StuckElevon("left", 3.0, 40.0, "turn"),)),
+}
 
 
-@scenario("vireo_nominal", "Vireo flying wing, 2 min rectangular pattern, light turbulence, no fault")
-def _vireo_nominal(factory: EmitterFactory, seed: int) -> list[TruthFault]:
-    return _scenario(factory, seed, 120.0, ())
+def _register(name: str, doc: str, duration: float, faults: tuple[StuckElevon, ...], seed: int) -> None:
+    def run(factory: EmitterFactory, seed: int) -> list[TruthFault]:
+        p = VireoFlight(duration_s=duration, seed=seed, faults=faults)
+        out = fly(p, factory(p.sysid))
+        if len(out.faults) != len(faults):
+            raise RuntimeError(f"{name}: {len(faults) - len(out.faults)} fault(s) never found their flight phase")
+        return out.faults
+
+    scenario(name, doc, seed=seed)(run)
 
 
-@scenario("vireo_right_stuck_m5_level",
-          "Vireo, right elevon stuck at -5 deg in a straight-and-level leg (Table 4 FLT32/33 -5 deg)")
-def _vireo_right_m5_level(factory: EmitterFactory, seed: int) -> list[TruthFault]:
-    return _scenario(factory, seed, 90.0, (StuckElevon("right", -5.0, 45.0, "level"),))
-
-
-@scenario("vireo_right_stuck_m5_turn", "Vireo, right elevon stuck at -5 deg in a banked turn (Table 4)")
-def _vireo_right_m5_turn(factory: EmitterFactory, seed: int) -> list[TruthFault]:
-    return _scenario(factory, seed, 90.0, (StuckElevon("right", -5.0, 40.0, "turn"),))
-
-
-@scenario("vireo_right_stuck_m6_level", "Vireo, right elevon stuck at -6 deg in a level leg (Table 4 FLT33 T4)")
-def _vireo_right_m6_level(factory: EmitterFactory, seed: int) -> list[TruthFault]:
-    return _scenario(factory, seed, 90.0, (StuckElevon("right", -6.0, 45.0, "level"),))
-
-
-@scenario("vireo_right_stuck_m7_turn", "Vireo, right elevon stuck at -7 deg in a banked turn (Table 4 FLT33 T5/T6)")
-def _vireo_right_m7_turn(factory: EmitterFactory, seed: int) -> list[TruthFault]:
-    return _scenario(factory, seed, 90.0, (StuckElevon("right", -7.0, 40.0, "turn"),))
-
-
-@scenario("vireo_left_stuck_level", "Vireo, left elevon stuck at -5 deg in a straight-and-level leg")
-def _vireo_left_level(factory: EmitterFactory, seed: int) -> list[TruthFault]:
-    return _scenario(factory, seed, 90.0, (StuckElevon("left", -5.0, 45.0, "level"),))
-
-
-@scenario("vireo_left_stuck_turn", "Vireo, left elevon stuck at +3 deg in a banked turn")
-def _vireo_left_turn(factory: EmitterFactory, seed: int) -> list[TruthFault]:
-    return _scenario(factory, seed, 90.0, (StuckElevon("left", 3.0, 40.0, "turn"),))
+for _seed, (_name, (_doc, _dur, _faults)) in enumerate(VIREO_SCENARIOS.items(), start=1):
+    _register(_name, _doc, _dur, _faults, _seed)
