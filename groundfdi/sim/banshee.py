@@ -188,7 +188,7 @@ class Rates:
 
     sim_rate_hz: int = 50
     vfr_hud: float = 25.0
-    attitude: float = 25.0
+    attitude: float = 10.0
     highres_imu: float = 10.0
     gps: float = 5.0
     global_position: float = 5.0
@@ -538,7 +538,11 @@ def run(p: FlightParams) -> FlightData:
     h_field = pat.field_elevation_m
     h_pat = h_field + pat.alt_agl_m
     v_cmd = pat.airspeed_cmd
-    tr = trim(af, v_cmd * math.sqrt(RHO0 / isa_density(h_pat)), isa_density(h_pat))
+    rho_pat = isa_density(h_pat)
+    tr = trim(af, v_cmd * math.sqrt(RHO0 / rho_pat), rho_pat)
+    for _ in range(3):  # trim where the pitot (a cos(alpha) IAS, eq. 6) reads the command
+        tr = trim(af, v_cmd * math.sqrt(RHO0 / rho_pat) / (af.pitot_cal * math.cos(tr.alpha)),
+                  rho_pat)
 
     # wind and turbulence
     wn = p.wind_speed * math.cos(p.wind_dir_to)
