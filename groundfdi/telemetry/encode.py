@@ -34,8 +34,7 @@ class MavEmitter:
     ) -> None:
         self.sink = sink
         self.mav = mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=compid)
-        if mavlink1:
-            self.mav.WIRE_PROTOCOL_VERSION = "1.0"
+        self.mavlink1 = mavlink1  # pymavlink's v20 module ignores a per-instance WIRE_PROTOCOL_VERSION
         if signing_key is not None:
             self.mav.signing.secret_key = signing_key
             self.mav.signing.link_id = 0
@@ -43,7 +42,7 @@ class MavEmitter:
             self.mav.signing.sign_outgoing = True
 
     def send(self, t_unix: float, msg: mavlink2.MAVLink_message) -> None:
-        self.sink(t_unix, bytes(msg.pack(self.mav)))
+        self.sink(t_unix, bytes(msg.pack(self.mav, force_mavlink1=self.mavlink1)))
 
     # --- contract messages (SI arguments) ---
     def heartbeat(self, t: float, mav_type: int = mavlink2.MAV_TYPE_FIXED_WING) -> None:
