@@ -313,3 +313,27 @@ def test_long_flight_stays_sane() -> None:
 
     ad.emit(ad.sample(replace(pr, duration_s=20.0)), MavEmitter(sink))
     assert 300_000 < nbytes < 500_000
+
+
+def test_vane_lever_arm_sign_is_physical() -> None:
+    """REALLIFE_VANES says 'nose boom 7 m ahead': the flow at r_v = (7, 0, 0), v + w x r_v,
+    gives the same alpha/beta to first order as the x_alpha, x_beta terms of (69)-(70)."""
+    V, a, b = 90.0, 0.05, 0.01
+    p, q, r = 0.02, 0.03, -0.02
+    vel = V * np.array([math.cos(a) * math.cos(b), math.sin(b), math.sin(a) * math.cos(b)])
+    vel_vane = vel + np.cross([p, q, r], [7.0, 0.0, 0.0])
+    a_v = math.atan2(vel_vane[2], vel_vane[0])
+    b_v = math.asin(vel_vane[1] / np.linalg.norm(vel_vane))
+    vm = ad.REALLIFE_VANES
+    assert a_v - a == pytest.approx(vm.x_alpha * q / V, rel=0.02)
+    assert b_v - b == pytest.approx(-vm.x_beta * r / V, rel=0.02)
+
+
+def test_emission_does_not_depend_on_chunking() -> None:
+    fl = ad.sample(replace(ad.table2_params(), duration_s=5.0))
+    out: list[bytes] = []
+    for chunk in (6000, 77):
+        buf: list[bytes] = []
+        ad.emit(fl, MavEmitter(lambda t, d, buf=buf: buf.append(d)), chunk=chunk)
+        out.append(b"".join(buf))
+    assert out[0] == out[1]

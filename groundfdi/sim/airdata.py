@@ -247,19 +247,24 @@ class VaneModel:
 
     The paper takes the values from Lu et al. [34], which are not printed in it;
     the defaults of ``REALLIFE_VANES`` are illustrative magnitudes for a nose boom.
+    Signs: the local flow at a vane at body position (x_v, 0, z_v) is v + omega x r_v,
+    so to first order it reads alpha - x_v q / V and beta + (x_v r - z_v p) / V; the
+    paper's (69)-(70) match with x_alpha = x_beta = -x_v and z_beta = -z_v (the same
+    convention as ``groundfdi.methods.airdata_model.VaneModel``).
     """
 
     c_alpha0: float = 0.0  # C_alpha0, vane offset [rad]
     c_up: float = 0.0  # C_up, upwash factor [-]
-    x_alpha: float = 0.0  # x_alpha, alpha-vane position ahead of the c.g. [m]
+    x_alpha: float = 0.0  # x_alpha [m], = -x_v: a vane x_v ahead of the c.g. has x_alpha < 0
     c_beta0: float = 0.0  # C_beta0, vane offset [rad]
     c_si: float = 0.0  # C_si, sidewash factor [-]
-    x_beta: float = 0.0  # x_beta, beta-vane position ahead of the c.g. [m]
-    z_beta: float = 0.0  # z_beta, beta-vane position below the c.g. [m] (paper: 0)
+    x_beta: float = 0.0  # x_beta [m], = -x_v
+    z_beta: float = 0.0  # z_beta [m], = -z_v (vane z_v below the c.g.; paper: 0)
 
 
-REALLIFE_VANES = VaneModel(c_alpha0=0.01, c_up=0.15, x_alpha=7.0,
-                           c_beta0=0.005, c_si=0.05, x_beta=7.0, z_beta=0.0)
+#: a nose boom 7 m ahead of the c.g., illustrative offsets and wash factors
+REALLIFE_VANES = VaneModel(c_alpha0=0.01, c_up=0.15, x_alpha=-7.0,
+                           c_beta0=0.005, c_si=0.05, x_beta=-7.0, z_beta=0.0)
 
 
 @dataclass(frozen=True)
@@ -631,37 +636,39 @@ def _every(rate_hz: float, dt: float) -> int:
     return max(1, int(round(1.0 / (rate_hz * dt))))
 
 
-def emit(flight: Flight, emitter: MavEmitter, t0_unix: float = T0_UNIX) -> None:
-    """Write the samples of ``flight`` as MAVLink messages (order: module docstring)."""
+def emit(flight: Flight, emitter: MavEmitter, t0_unix: float = T0_UNIX,
+         chunk: int = 6000) -> None:
+    """Write the samples of ``flight`` as MAVLink messages (order: module docstring).
+
+    Rows are converted to Python floats ``chunk`` samples at a time, so an hour of
+    flight does not hold millions of float objects at once.
+    """
     pr = flight.params
     k_hb, k_gps, k_gpi = (_every(pr.heartbeat_hz, pr.dt), _every(pr.gps_hz, pr.dt),
                           _every(pr.global_position_hz, pr.dt))
-    t_l = flight.t.tolist()
-    boot_l = flight.boot_s.tolist()
-    um, ym = flight.u_m.tolist(), flight.y_m.tolist()
-    alt, vn, ve, vd = (a.tolist() for a in (flight.alt, flight.vn, flight.ve, flight.vd))
-    lat, lon = flight.lat.tolist(), flight.lon.tolist()
-    g_vn, g_ve, g_lat, g_lon, g_alt = (a.tolist() for a in (
-        flight.gps_vn, flight.gps_ve, flight.gps_lat, flight.gps_lon, flight.gps_alt))
-    press = isa_pressure(flight.alt).tolist()
-    temp = (T0 - LAPSE * flight.alt).tolist()
-    alt0 = pr.alt0
-    for k, t in enumerate(t_l):
-        tu, bs = t0_unix + t, boot_l[k]
-        if k % k_hb == 0:
-            emitter.heartbeat(tu)
-        if k % k_gps == 0:
-            emitter.gps_raw_int(tu, bs, g_lat[k], g_lon[k], g_alt[k],
-                                math.hypot(g_vn[k], g_ve[k]), math.atan2(g_ve[k], g_vn[k]))
-        if k % k_gpi == 0:
-            emitter.global_position_int(tu, bs, lat[k], lon[k], alt[k], alt[k] - alt0,
-                                        vn[k], ve[k], vd[k], ym[k][5])
-        ax, ay, az, p, q, r = um[k]
-        emitter.highres_imu(tu, bs, ax, ay, az, p, q, r, press[k], temp[k])
-        y = ym[k]
-        emitter.attitude(tu, bs, y[3], y[4], y[5], p, q, r)
-        emitter.aoa_ssa(tu, bs, y[1], y[2])
-        emitter.vfr_hud(tu, y[0], math.hypot(vn[k], ve[k]), y[5], pr.throttle, alt[k], -vd[k])
+    table = np.column_stack([
+        flight.t, flight.boot_s, flight.u_m, flight.y_m,
+        flight.alt, flight.vn, flight.ve, flight.vd, flight.lat, flight.lon,
+        flight.gps_vn, flight.gps_ve, flight.gps_lat, flight.gps_lon, flight.gps_alt,
+        isa_pressure(flight.alt), T0 - LAPSE * flight.alt])
+    alt0, throttle = pr.alt0, pr.throttle
+    hypot, atan2 = math.hypot, math.atan2
+    for c0 in range(0, len(table), chunk):
+        for k, row in enumerate(table[c0:c0 + chunk].tolist(), start=c0):
+            (t, bs, ax, ay, az, p, q, r, v_m, a_m, b_m, ph_m, th_m, ps_m,
+             alt, vn, ve, vd, lat, lon, g_vn, g_ve, g_lat, g_lon, g_alt, press, temp) = row
+            tu = t0_unix + t
+            if k % k_hb == 0:
+                emitter.heartbeat(tu)
+            if k % k_gps == 0:
+                emitter.gps_raw_int(tu, bs, g_lat, g_lon, g_alt, hypot(g_vn, g_ve),
+                                    atan2(g_ve, g_vn))
+            if k % k_gpi == 0:
+                emitter.global_position_int(tu, bs, lat, lon, alt, alt - alt0, vn, ve, vd, ps_m)
+            emitter.highres_imu(tu, bs, ax, ay, az, p, q, r, press, temp)
+            emitter.attitude(tu, bs, ph_m, th_m, ps_m, p, q, r)
+            emitter.aoa_ssa(tu, bs, a_m, b_m)
+            emitter.vfr_hud(tu, v_m, hypot(vn, ve), ps_m, throttle, alt, -vd)
 
 
 def fly(pr: FlightParams, emitter: MavEmitter, t0_unix: float = T0_UNIX) -> list[TruthFault]:
