@@ -104,6 +104,16 @@ def read_tlog(path: str | Path, stats: ReadStats | None = None) -> Iterator[tupl
                 if msg is None or msg.get_type() == "BAD_DATA":
                     st.bad_crc += 1
                     flen = 0
+                elif isinstance(msg, mavlink2.MAVLink_unknown):
+                    # another dialect's message: pymavlink cannot check its CRC, so it is
+                    # only a record if a plausible record follows; never yielded
+                    if _next_ok(data, end, n, ts):
+                        st.unknown_msgid += 1
+                        last_ts = ts
+                        pos = end
+                        continue
+                    st.bad_crc += 1
+                    flen = 0
                 else:
                     st.records += 1
                     last_ts = ts
