@@ -114,6 +114,10 @@ def read_tlog(path: str | Path, stats: ReadStats | None = None) -> Iterator[tupl
                         continue
                     st.bad_crc += 1
                     flen = 0
+                elif last_ts is None and end + 9 <= n and not _next_ok(data, end, n, ts):
+                    # the first timestamp is only checked against 2000..2100: a corrupt one
+                    # (a flipped high bit) would make every later record implausible
+                    flen = 0
                 else:
                     st.records += 1
                     last_ts = ts
