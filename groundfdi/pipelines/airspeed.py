@@ -1,0 +1,479 @@
+"""The ``airspeed`` pipeline: pitot fault diagnosis of Hansen & Blanke
+(hansen-blanke-airspeed-fdi.txt) for an engine-driven airframe without an AoA vane.
+
+Three airspeed estimates vote (Table II):
+
+    R1 = v_pitot - a_hat D_hat        wind EKF innovation (13)/(17)       (pitot vs GPS+wind)
+    R2 = v_pitot - u_hat              thrust-observer innovation (36)/(37) (pitot vs thrust model)
+    R3 = a_hat D_hat - u_hat          (38), GPS+wind vs thrust model      (= R2 - R1)
+
+Each residual is pre-whitened and tested by a sliding-window Cauchy GLRT (39)-(42)
+against a threshold from Weibull fits (43)-(44), optionally scaled online with a
+turbulence index (the weather-following threshold). When any GLRT passes
+``freeze_fraction`` (gamma/2 in the paper) both estimators freeze (Section VIII), so
+R3 stays independent of the pitot. Isolation by Table II's signatures:
+
+    pitot      R1 + R2   -> fault "airspeed_sensor"   (the operator alarm; rule configurable)
+    GPS        R1 + R3   -> fault "gps"
+    propulsion R2 + R3   -> fault "propulsion"
+
+A diagnosed fault stays active until the reset-to-normal test (47)-(48) and H0 on
+all GLRTs hold together for ``reset_hold_s``. Guards on the adaptive parameters
+(the EKF's pitot scale a_hat and the observer's Theta_uu drifting away from their
+calibrated values) count as R1 / R2 evidence, so a slow leak is not learned away.
+
+``calibrate`` fits the AR whitening filters, initial parameters, Weibull thresholds,
+weather law and reset ellipse on fault-free logs and writes them into a profile copy.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, fields, replace
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+
+from ..atmosphere import RHO0, isa_density
+from ..events import Verdict
+from ..methods.glrt import PreWhitener, SlidingCauchyGLRT
+from ..methods.reset_test import ResetTest
+from ..methods.thrust_observer import ThrustModel, ThrustObserver, gain_lower_bound
+from ..methods.weibull_threshold import RunningRMS, WeatherFollowingThreshold, p_fa_per_decision
+from ..methods.wind_ekf import WindEKF, WindEKFTuning
+from ..pipeline import Pipeline, register
+from ..profile.schema import param
+from ..signals import SignalState
+
+HB = "Hansen & Blanke"
+RESIDUALS = ("r1", "r2", "r3")
+
+
+@dataclass
+class AirspeedParams:
+    """Wind EKF, adaptive thrust observer, GLRTs, thresholds and reset test of the
+    ``airspeed`` pipeline (Hansen & Blanke). Calibrated values come from
+    ``groundfdi calibrate --pipeline airspeed``."""
+
+    # --- propulsion model (3)/(4)
+    k_t0: float = param(0.17, doc="thrust coefficient k_T0 of k_T = k_T0 + k_T1 J (4)",
+                        source=f"{HB} Fig. 2, NACA two-blade propeller")
+    k_t1: float = param(-0.125, doc="thrust coefficient slope k_T1 of (4) (negative)",
+                        source=f"{HB} Fig. 2")
+    engine_speed_max: float = param(125.0, doc="n_max of the gain bound (63)", units="rev/s", lo=1.0)
+    rho_max: float = param(1.3, doc="largest air density of the envelope, for (63)", units="kg/m^3", lo=0.1)
+    # --- wind EKF (5)-(16)
+    q_wind_speed: float = param(1e-4, doc="random-walk intensity of the wind speed v_w", units="m^2/s^3", lo=0.0)
+    q_wind_dir: float = param(1e-5, doc="random-walk intensity of the wind direction psi_w", units="rad^2/s",
+                              lo=0.0)
+    q_scale: float = param(1e-9, doc="random-walk intensity of the pitot scale a", units="1/s", lo=0.0)
+    r_pitot: float = param(1.0, doc="pitot measurement noise variance R", units="m^2/s^2", lo=1e-6)
+    scale0: float = param(1.0, doc="calibrated pitot scale a (6) the EKF starts from", lo=0.3, hi=2.0)
+    scale0_var: float = param(1e-4, doc="initial variance of a", lo=0.0)
+    wind_speed0_var: float = param(25.0, doc="initial variance of v_w (starts at 0)", units="m^2/s^2", lo=0.0)
+    wind_dir0_var: float = param(4.0, doc="initial variance of psi_w", units="rad^2", lo=0.0)
+    scale_guard: float = param(0.05, doc="|a_hat - scale0| beyond this counts as R1 evidence (leak guard)",
+                               lo=0.0)
+    # --- thrust observer (36)
+    observer_gain: float = param(0.3, doc="observer gain L of (36); checked against the bound (63)",
+                                 units="1/s", lo=0.0)
+    adaptation_gain: float = param(2e-4, doc="gain k of the parameter update (33) (the paper: 1, units dropped)",
+                                   units="s^3/m^2", lo=0.0)
+    theta_uu0: float = param(0.0, doc="calibrated Theta_uu (29) the observer starts from", lo=-1.0, hi=1.0)
+    theta_uua0: float = param(0.0, doc="calibrated Theta_uua (28), two-parameter form only", lo=-10.0, hi=10.0)
+    theta_max: float = param(0.08, doc="projection bound |Theta| <= theta_max (Appendix B)", lo=1e-4)
+    theta_guard: float = param(0.03, doc="|Theta_uu - theta_uu0| beyond this counts as R2 evidence", lo=0.0)
+    two_parameter: bool = param(False, doc="use F_Ax of (28) with the aoa signal when it is present")
+    # --- GLRT (39)-(42)
+    window: int = param(50, doc="GLRT window N", units="samples", lo=8, hi=1000)
+    glrt_iterations: int = param(1, doc="warm-started scoring steps per sample", lo=1, hi=10)
+    sample_interval_s: float = param(0.04, doc="nominal airspeed sample interval (per-hour rates)", units="s",
+                                     lo=1e-3)
+    ar_r1: list[float] = param([0.0], doc="AR pre-whitening coefficients of R1 (Yule-Walker, fault-free)")
+    ar_r2: list[float] = param([0.0], doc="AR pre-whitening coefficients of R2")
+    ar_r3: list[float] = param([0.0], doc="AR pre-whitening coefficients of R3")
+    # --- thresholds (43)-(44)
+    pfa_per_hour: float = param(0.01, doc="target false alarms per flight hour per residual", units="1/h",
+                                lo=1e-9)
+    threshold_mode: Literal["fixed", "weather"] = param(
+        "weather", doc="fixed (44) or weather-following (scaled by the turbulence index)")
+    weibull_k: list[float] = param([0.8, 0.8, 0.8], doc="Weibull shape k_w of the R1, R2, R3 GLRT (43)")
+    weibull_b: list[float] = param([3.0, 3.0, 3.0], doc="Weibull design scale b_w of R1, R2, R3 (43)")
+    weather_ref: float = param(0.3, doc="reference turbulence index s_ref of the weather law", units="m/s^2",
+                               lo=1e-6)
+    weather_exponent: list[float] = param([0.0, 0.0, 0.0], doc="weather-law exponents kappa of R1, R2, R3")
+    weather_ratio_lo: float = param(0.5, doc="lower clip of s/s_ref", lo=0.0)
+    weather_ratio_hi: float = param(4.0, doc="upper clip of s/s_ref", lo=1.0)
+    weather_tau_s: float = param(30.0, doc="time constant of the turbulence index (RMS of az)", units="s",
+                                 lo=1.0)
+    # --- adaptation halt, alarm, isolation
+    freeze_fraction: float = param(0.5, doc="freeze both estimators when a GLRT passes this fraction of its "
+                                   "threshold", source=f"{HB} Sec. VIII (gamma_i/2)", lo=0.0, hi=1.0)
+    freeze_timeout_s: float = param(60.0, doc="resume adaptation after this long frozen without a diagnosis",
+                                    units="s", lo=1.0)
+    alarm_residuals: list[str] = param(["r1", "r2"], doc="residuals whose H1 raises the airspeed_sensor alarm")
+    alarm_rule: Literal["all", "any"] = param("all", doc="all (paper) or any of alarm_residuals")
+    # --- reset to normal (47)-(48)
+    reset_window: int = param(50, doc="least-squares slope window of (47)", units="samples", lo=4)
+    reset_axis_r: list[float] = param([1.5, 1.5], doc="ellipse half-axes R_t of R1, R2 (48)", units="m/s")
+    reset_axis_slope: list[float] = param([1.0, 1.0], doc="ellipse half-axes Rdot_t of R1, R2 (48)",
+                                          units="m/s^2")
+    reset_hold_s: float = param(10.0, doc="normal must hold this long to clear a diagnosis", units="s", lo=0.0)
+    # --- arming, staleness
+    arm_delay_s: float = param(8.0, doc="in flight this long before decisions (the window fills meanwhile)",
+                               units="s", lo=0.0)
+    gps_max_age_s: float = param(1.5, doc="GPS older than this: inputs stale", units="s", lo=0.05)
+    rpm_max_age_s: float = param(1.5, doc="engine speed older than this: inputs stale", units="s", lo=0.05)
+    attitude_max_age_s: float = param(1.0, doc="attitude older than this: inputs stale", units="s", lo=0.05)
+    max_gap_s: float = param(1.0, doc="airspeed gap after which the GLRT windows restart", units="s", lo=0.05)
+    alarm_raise_s: float = param(0.0, doc="alarm manager raise hysteresis", units="s", lo=0.0)
+    alarm_clear_s: float = param(2.0, doc="alarm manager clear hysteresis", units="s", lo=0.0)
+
+    def validate(self) -> None:
+        for name in ("weibull_k", "weibull_b", "weather_exponent"):
+            v = getattr(self, name)
+            if len(v) != 3:
+                raise ValueError(f"{name} to have 3 values (R1, R2, R3), got {len(v)}")
+        if min(self.weibull_k) <= 0 or min(self.weibull_b) <= 0:
+            raise ValueError("weibull_k and weibull_b to be positive")
+        for name in ("reset_axis_r", "reset_axis_slope"):
+            v = getattr(self, name)
+            if len(v) != 2 or min(v) <= 0:
+                raise ValueError(f"{name} to have 2 positive values (R1, R2)")
+        bad = [r for r in self.alarm_residuals if r not in RESIDUALS]
+        if bad or not self.alarm_residuals:
+            raise ValueError(f"alarm_residuals to be a non-empty subset of {list(RESIDUALS)}, got {bad}")
+
+
+def thrust_model(profile: Any, p: AirspeedParams) -> ThrustModel:
+    af = profile.airframe
+    return ThrustModel(mass=af.mass, wing_area=af.wing_area, prop_diameter=af.prop_diameter, k_t0=p.k_t0,
+                       k_t1=p.k_t1)
+
+
+@register
+class AirspeedPipeline(Pipeline):
+    """Hansen & Blanke's pitot diagnosis (module docstring)."""
+
+    name = "airspeed"
+    triggers = ("airspeed",)
+    params_type = AirspeedParams
+    required_signals = ("airspeed", "groundspeed", "course", "engine_speed", "pitch")
+    thresholds = {"glrt_r1": "gamma_r1", "glrt_r2": "gamma_r2", "glrt_r3": "gamma_r3"}
+
+    @staticmethod
+    def check_profile(params: AirspeedParams, profile: Any) -> None:
+        """Refuse airframe constants the model needs but lacks, and a gain below the bound (63)."""
+        af = profile.airframe
+        missing = [k for k in ("mass", "wing_area", "prop_diameter", "max_speed") if getattr(af, k) <= 0]
+        if missing:
+            raise ValueError(f"the airspeed pipeline needs [airframe] {', '.join(missing)} > 0")
+        bound = gain_lower_bound(thrust_model(profile, params), rho_max=params.rho_max, u_max=af.max_speed,
+                                 n_max=params.engine_speed_max, theta_uu_max=params.theta_max,
+                                 theta_uua_max=params.theta_max if params.two_parameter else 0.0,
+                                 alpha_max=0.3 if params.two_parameter else 0.0)
+        if params.observer_gain < bound:
+            raise ValueError(f"observer_gain L = {params.observer_gain:g} 1/s is below the stability bound "
+                             f"(63) L >= {bound:.4g} 1/s (m, S, u_max = max_speed, n_max, theta_max)")
+
+    def __init__(self, params: AirspeedParams, profile: Any) -> None:
+        super().__init__(params, profile)
+        p = params
+        self._ias = profile.telemetry.airspeed_kind == "IAS"
+        self._flight_speed = profile.airframe.in_flight_speed
+        self.ekf = WindEKF(WindEKFTuning(p.q_wind_speed, p.q_wind_dir, p.q_scale, p.r_pitot), (0.0, 0.0, p.scale0),
+                           (p.wind_speed0_var, p.wind_dir0_var, p.scale0_var))
+        self.observer = ThrustObserver(thrust_model(profile, p), gain=p.observer_gain,
+                                       adaptation_gain=p.adaptation_gain, theta_uu=p.theta_uu0,
+                                       theta_uua=p.theta_uua0, theta_max=p.theta_max,
+                                       two_parameter=p.two_parameter)
+        order = max(len(p.ar_r1), len(p.ar_r2), len(p.ar_r3))
+        phi = np.zeros((3, order))
+        for i, c in enumerate((p.ar_r1, p.ar_r2, p.ar_r3)):
+            phi[i, : len(c)] = c
+        self.whitener = PreWhitener(phi)
+        self.glrt = SlidingCauchyGLRT(3, p.window, p.glrt_iterations)
+        p_fa = p_fa_per_decision(p.pfa_per_hour, p.window * p.sample_interval_s)
+        weather = p.threshold_mode == "weather"
+        self.gammas = [
+            WeatherFollowingThreshold(p.weibull_b[i], p.weibull_k[i], p_fa, p.weather_ref,
+                                      p.weather_exponent[i] if weather else 0.0, p.weather_ratio_lo,
+                                      p.weather_ratio_hi)
+            for i in range(3)
+        ]
+        self.turbulence = RunningRMS(p.weather_tau_s)
+        self.reset_test = ResetTest(2, p.reset_window, np.asarray(p.reset_axis_r), np.asarray(p.reset_axis_slope))
+        self._alarm_idx = [RESIDUALS.index(r) for r in p.alarm_residuals]
+        self._t_prev: float | None = None
+        self._t_az = -math.inf
+        self._flying_since: float | None = None
+        self._frozen_since: float | None = None
+        self._normal_since: float | None = None
+        self.diagnosis: str | None = None  # "airspeed_sensor" | "gps" | "propulsion"
+        self._diag_since = 0.0
+        self._fired: tuple[str, ...] = ()
+        self._raw = np.zeros((2, p.window))  # raw R1, R2 for the estimate
+        self._raw_pos = 0
+        self.series = {k: math.nan for k in (
+            "r1", "r2", "r3", "glrt_r1", "glrt_r2", "glrt_r3", "gamma_r1", "gamma_r2", "gamma_r3",
+            "a_hat", "v_w", "psi_w", "u_hat", "theta_uu", "adapting", "turbulence", "armed", "r4_r1", "r4_r2")}
+
+    @property
+    def required(self) -> tuple[str, ...]:
+        return self.required_signals
+
+    # ------------------------------------------------------------------ helpers
+    def _stale_reason(self, t: float, sig: SignalState) -> str:
+        p: AirspeedParams = self.params
+        time = sig.time
+        for names, max_age, what in ((("groundspeed", "course"), p.gps_max_age_s, "no GPS velocity"),
+                                     (("engine_speed",), p.rpm_max_age_s, "no engine speed"),
+                                     (("pitch",), p.attitude_max_age_s, "no attitude")):
+            for n in names:
+                ts = time.get(n)
+                if ts is None:
+                    return f"{what} ({n} never received)"
+                if t - ts > max_age:
+                    return f"{what} ({n} {t - ts:.1f} s old)"
+        return ""
+
+    def _restart_windows(self) -> None:
+        """After a gap: the tests start over (the estimators keep what they learnt)."""
+        self.whitener.reset()
+        self.glrt.reset()
+        self.reset_test.reset()
+        self._raw_pos = 0
+        self._flying_since = None
+
+    def _freeze(self, on: bool, t: float) -> None:
+        self.ekf.frozen = self.observer.frozen = on
+        self._frozen_since = t if on else None
+
+    # --------------------------------------------------------------------- step
+    def step(self, t: float, sig: SignalState) -> list[Verdict]:
+        p: AirspeedParams = self.params
+        val = sig.value
+        reason = self._stale_reason(t, sig)
+        if reason:
+            if not self.stale:
+                self._restart_windows()
+            self.stale, self.stale_reason = True, reason
+            self._t_prev = t
+            return []
+        if self.stale:
+            self.stale, self.stale_reason = False, ""
+        t_prev = self._t_prev
+        self._t_prev = t
+        dt = 0.0 if t_prev is None else t - t_prev
+        if dt < 0.0 or dt > p.max_gap_s:
+            self._restart_windows()
+            dt = 0.0
+
+        # air density and TAS
+        tr = sig.time
+        if "rho" in val and t - tr["rho"] < 5.0:
+            rho = val["rho"]
+        elif "alt" in val and t - tr["alt"] < 5.0:
+            rho = isa_density(val["alt"])
+        else:
+            rho = RHO0
+        v_pitot = val["airspeed"] * math.sqrt(RHO0 / rho) if self._ias else val["airspeed"]
+        vg, psig = val["groundspeed"], val["course"]
+        n, pitch = val["engine_speed"], val["pitch"]
+        alpha = val.get("aoa", 0.0) if p.two_parameter else 0.0
+        s = self.series
+
+        if vg < self._flight_speed:  # on the ground / launch: nothing to diagnose
+            self._flying_since = None
+            s["armed"] = 0.0
+            return self._verdicts(t)
+        if self._flying_since is None:
+            self._flying_since = t
+            if not self.observer.initialise_from_model(n, pitch, rho):
+                self.observer.initialise(v_pitot)
+            dt = 0.0
+
+        # residuals (17), (37), (38)
+        r1 = self.ekf.step(v_pitot, vg, psig, dt)
+        r2 = self.observer.step(v_pitot, n, pitch, rho, dt, alpha)
+        r3 = r2 - r1
+        g = self.glrt.step(self.whitener(np.array((r1, r2, r3))))
+        if "az" in val and tr["az"] > self._t_az:
+            self.turbulence.update(val["az"], tr["az"] - self._t_az if self._t_az > -math.inf else 0.0)
+            self._t_az = tr["az"]
+        turb = self.turbulence.value
+        gam = (self.gammas[0](turb), self.gammas[1](turb), self.gammas[2](turb))
+        self._raw[0, self._raw_pos] = r1
+        self._raw[1, self._raw_pos] = r2
+        self._raw_pos = (self._raw_pos + 1) % p.window
+
+        armed = self.glrt.ready and t - self._flying_since >= p.arm_delay_s
+        g1, g2, g3 = float(g[0]), float(g[1]), float(g[2])
+        scale_dev = abs(self.ekf.x[2] - p.scale0) > p.scale_guard
+        theta_dev = abs(self.observer.theta_uu - p.theta_uu0) > p.theta_guard
+        d = (armed and (g1 > gam[0] or scale_dev), armed and (g2 > gam[1] or theta_dev), armed and g3 > gam[2])
+        ff = p.freeze_fraction
+        half = armed and (g1 > ff * gam[0] or g2 > ff * gam[1] or g3 > ff * gam[2] or scale_dev or theta_dev)
+
+        # diagnosis (Table II) and reset to normal (47)-(48)
+        if self.diagnosis is None:
+            diag = self._isolate(d)
+            if diag is not None:
+                self.diagnosis, self._diag_since, self._normal_since = diag, t, None
+                self._fired = tuple(f"R{i + 1}" for i in range(3) if d[i])
+                self._freeze(True, t)
+        if self.diagnosis is not None:
+            self.reset_test.push(t, np.array((r1, r2)))
+            r4 = self.reset_test.update()
+            s["r4_r1"], s["r4_r2"] = float(r4[0]), float(r4[1])
+            normal = bool(np.all(r4 <= 1.0)) and not half
+            if normal:
+                if self._normal_since is None:
+                    self._normal_since = t
+                if t - self._normal_since >= p.reset_hold_s:
+                    self.diagnosis = None
+                    self._freeze(False, t)
+                    self.reset_test.reset()
+            else:
+                self._normal_since = None
+        else:
+            # adaptation halt at gamma_i/2 (Section VIII)
+            frozen = self.ekf.frozen
+            if half and not frozen:
+                self._freeze(True, t)
+            elif frozen and (not half or (self._frozen_since is not None
+                                         and t - self._frozen_since > p.freeze_timeout_s)):
+                self._freeze(False, t)
+            s["r4_r1"] = s["r4_r2"] = math.nan
+
+        x = self.ekf.x
+        s["r1"], s["r2"], s["r3"] = r1, r2, r3
+        s["glrt_r1"], s["glrt_r2"], s["glrt_r3"] = g1, g2, g3
+        s["gamma_r1"], s["gamma_r2"], s["gamma_r3"] = gam
+        s["a_hat"], s["v_w"], s["psi_w"] = float(x[2]), float(x[0]), float(x[1])
+        s["u_hat"], s["theta_uu"] = self.observer.u_hat, self.observer.theta_uu
+        s["adapting"] = 0.0 if self.ekf.frozen else 1.0
+        s["turbulence"] = turb
+        s["armed"] = 1.0 if armed else 0.0
+        return self._verdicts(t)
+
+    def _isolate(self, d: tuple[bool, bool, bool]) -> str | None:
+        """Table II signatures; the pitot alarm follows ``alarm_rule`` over ``alarm_residuals``."""
+        p: AirspeedParams = self.params
+        sel = [d[i] for i in self._alarm_idx]
+        pitot = all(sel) if p.alarm_rule == "all" else any(sel)
+        if pitot and not (d[2] and not (d[0] and d[1])):
+            return "airspeed_sensor"
+        if d[0] and d[2] and not d[1]:
+            return "gps"
+        if d[1] and d[2] and not d[0]:
+            return "propulsion"
+        return None
+
+    def _verdicts(self, t: float) -> list[Verdict]:
+        diag = self.diagnosis
+        out = []
+        for fault, sensor in (("airspeed_sensor", "airspeed"), ("gps", "gps"), ("propulsion", "propulsion")):
+            if diag != fault:
+                out.append(Verdict(fault, sensor, False))
+                continue
+            fired = "+".join(self._fired)
+            if fault == "airspeed_sensor":
+                err = float(np.median(self._raw[0]))  # pitot minus GPS-plus-wind airspeed
+                msg = f"pitot reads {err:+.1f} m/s against GPS+wind ({fired} decide H1)"
+                est = {"error_mps": round(err, 2), "residuals": list(self._fired),
+                       "r2_error_mps": round(float(np.median(self._raw[1])), 2)}
+                short = f"{err:+.1f}m/s {fired}"
+            elif fault == "gps":
+                err = -float(np.median(self._raw[0]))
+                msg = f"GPS ground velocity inconsistent by {err:+.1f} m/s ({fired} decide H1)"
+                est = {"error_mps": round(err, 2), "residuals": list(self._fired)}
+                short = f"GPS {err:+.1f}m/s {fired}"
+            else:
+                err = float(np.median(self._raw[1]))
+                msg = f"thrust model off by {err:+.1f} m/s airspeed ({fired} decide H1)"
+                est = {"error_mps": round(err, 2), "residuals": list(self._fired)}
+                short = f"PROP {err:+.1f}m/s {fired}"
+            s = self.series
+            ev = {k: round(float(s[k]), 3) for k in ("glrt_r1", "glrt_r2", "glrt_r3", "gamma_r1", "gamma_r2",
+                                                       "gamma_r3", "a_hat", "theta_uu")}
+            ev["since_s"] = round(t - self._diag_since, 2)
+            out.append(Verdict(fault, sensor, True, "critical", msg, short, est, ev))
+        return out
+
+
+# --------------------------------------------------------------------------- offline driving
+SignalStream = tuple[np.ndarray, list[str], np.ndarray, np.ndarray]  # (t, names, name index, value)
+
+
+def signal_stream(signals: dict[str, tuple[np.ndarray, np.ndarray]]) -> SignalStream:
+    """Merge per-signal (t, value) arrays into one time-ordered update stream."""
+    names = sorted(signals)
+    ts = [np.asarray(signals[k][0], dtype=float) for k in names]
+    idx = np.concatenate([np.full(a.size, i) for i, a in enumerate(ts)])
+    t = np.concatenate(ts)
+    v = np.concatenate([np.asarray(signals[k][1], dtype=float) for k in names])
+    order = np.lexsort((idx, t))
+    return t[order], names, idx[order], v[order]
+
+
+def log_stream(path: str | Path, telemetry: Any, sysid: int | None = None) -> SignalStream:
+    """Decode a .tlog into a signal stream (first aircraft heard, or ``sysid``)."""
+    from ..telemetry.decode import Decoder
+    from ..telemetry.tlog import read_source
+
+    dec = Decoder(telemetry)
+    out: dict[str, tuple[list[float], list[float]]] = {}
+    for recv_t, msg in read_source(path):
+        src = msg.get_srcSystem()
+        if sysid is None:
+            if msg.get_type() != "HEARTBEAT" or src >= 250:
+                continue
+            sysid = src
+        if src != sysid:
+            continue
+        r = dec.decode(msg, recv_t)
+        if r is None:
+            continue
+        t, updates, _ = r
+        for name, value in updates:
+            lst = out.setdefault(name, ([], []))
+            lst[0].append(t)
+            lst[1].append(value)
+    return signal_stream({k: (np.asarray(a), np.asarray(b)) for k, (a, b) in out.items()})
+
+
+def run_stream(pipe: AirspeedPipeline, stream: SignalStream, record: Iterable[str] | None = None,
+               on_verdicts: Any = None) -> dict[str, np.ndarray]:
+    """Drive ``pipe`` with a stream; returns the recorded series (``"t"`` plus ``record`` names,
+    default all) at every step. ``on_verdicts(t, verdicts)`` sees each step's verdicts."""
+    t_arr, names, idx, val = stream
+    trig = {names.index(x) for x in pipe.triggers if x in names}
+    keys = list(pipe.series) if record is None else list(record)
+    rec: dict[str, list[float]] = {k: [] for k in ["t", "stale", *keys]}
+    sig = SignalState()
+    value, time = sig.value, sig.time
+    series = pipe.series
+    for t, i, v in zip(t_arr.tolist(), idx.tolist(), val.tolist(), strict=True):
+        name = names[i]
+        value[name] = v
+        time[name] = t
+        if i in trig:
+            verdicts = pipe.step(t, sig)
+            if on_verdicts is not None:
+                on_verdicts(t, verdicts)
+            rec["t"].append(t)
+            rec["stale"].append(1.0 if pipe.stale else 0.0)
+            for k in keys:
+                rec[k].append(series.get(k, math.nan))
+    return {k: np.asarray(v) for k, v in rec.items()}
+
+
+def _iter_fields(obj: Any) -> Iterator[str]:
+    return (f.name for f in fields(obj))
+
+
+def with_params(pipe_params: AirspeedParams, **changes: Any) -> AirspeedParams:
+    return replace(pipe_params, **changes)
