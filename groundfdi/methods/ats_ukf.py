@@ -230,6 +230,11 @@ class AtsUkf:
             S = Pyy[np.ix_(obs, obs)]
             Pxy_o = Pxy[:, obs]
             air = avail[:P_FAULTS].copy()
+        if obs is not None and obs.size == 0:  # nothing measured: prediction only
+            self.x, self.P, self.gamma = xp, Pp, gamma
+            nan3 = np.full(P_FAULTS, np.nan)
+            return StepResult(self.mode, np.full(L_STATES, np.nan), self.C.copy(), self.flags.copy(),
+                              np.zeros(P_FAULTS), np.zeros(P_FAULTS), nan3, 0)
         self._push_innovation(gamma, air)
         # mode transitions and FDI
         if self.mode == MODE_INIT:

@@ -1,0 +1,411 @@
+"""The ``airdata`` pipeline: airspeed, angle-of-attack and sideslip sensor faults (bias, drift,
+oscillatory) by the adaptive three-step UKF of Lu et al. (2016) on the kinematic model.
+
+Per IMU sample (trigger ``ax``: HIGHRES_IMU carries the specific force and the gyro rates,
+the model inputs u_m of eq. 4) the pipeline runs one ATS-UKF step (``methods.ats_ukf``) with
+the measurements y = [V_m (TAS), alpha_m, beta_m, phi_m, theta_m, psi_m] (eq. 5) that are
+new since the last step, then per sensor
+
+- FDI: ``F_A,i = C_ii > T_i`` on the windowed innovation covariance (64)-(66);
+- OFC: alternating crossings of the weighted estimate f_bar (67) through +/- a in a sliding
+  window (``methods.ofc``); detection ``D_i = max(F_A,i, OFC_i)`` (Fig. 4(b));
+- characterisation: ``oscillatory`` while OFC, else ``drift`` when a line through the fault
+  estimate since detection has a significant slope that explains a good part of it, else
+  ``bias``; the magnitude is the amplitude, the current drifted value (with the rate) or the
+  mean bias.
+
+Timing: the air-data and attitude messages of one telemetry tick usually arrive after the
+tick's IMU message, so the filter step for IMU sample k runs when sample k+1 arrives (one
+sample of latency) with the measurements stamped at or after sample k. A measurement not
+renewed since it was last used is left out of the update (a 10 Hz yaw is used at 10 Hz).
+
+Staleness: an IMU gap longer than ``max_gap_s`` or a measurement older than ``stale_after_s``
+makes the pipeline stale (no verdicts); when the inputs return the filter restarts with its
+initial measurement update. Verdicts are returned only after the initial update.
+
+``calibrate`` fits T and eta to fault-free logs (``groundfdi calibrate --pipeline airdata``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+
+from ..atmosphere import tas_from_ias
+from ..events import Verdict
+from ..methods.airdata_model import P_FAULTS, VaneModel
+from ..methods.ats_ukf import MODE_INIT, MODE_NAMES, AtsConfig, AtsUkf, UkfTuning
+from ..methods.ofc import OscillationDetector, TrendFit
+from ..pipeline import Pipeline, register
+from ..profile.schema import param
+from ..signals import SignalState
+
+LU = "Lu et al. 2016"
+SENSORS = ("airspeed", "aoa", "ssa")
+FAULTS = ("airspeed_sensor", "aoa_sensor", "sideslip_sensor")
+SERIES_SUFFIX = ("V", "alpha", "beta")
+LABEL = ("AIRSPEED", "AOA", "SSA")
+OUTPUTS = ("airspeed", "aoa", "ssa", "roll", "pitch", "yaw")
+IMU = ("ax", "ay", "az", "gyro_x", "gyro_y", "gyro_z")
+
+
+def _three(name: str, v: list[float]) -> None:
+    if len(v) != 3:
+        raise ValueError(f"{name}: 3 values [V, alpha, beta], got {len(v)}")
+
+
+@dataclass
+class AirdataParams:
+    """ATS-UKF air-data fault diagnosis (Lu et al. 2016)."""
+
+    alpha0: float = param(0.8, doc="sigma-point spread alpha_0 of (31)", lo=1e-3, hi=1.0, source=LU + " III A")
+    beta0: float = param(2.0, doc="sigma-point prior-distribution factor beta_0 of (31)", lo=0.0,
+                         source=LU + " III A")
+    kappa: float = param(0.0, doc="secondary sigma-point scaling kappa of (31)", source=LU + " III A")
+    sigma_accel: float = param(1e-3, doc="IMU specific-force noise sigma_wx,y,z", units="m/s^2", lo=0.0,
+                               source=LU + " after (50)")
+    sigma_gyro: float = param(1.8e-5, doc="IMU rate noise sigma_wp,q,r", units="rad/s", lo=0.0,
+                              source=LU + " after (50)")
+    sigma_airspeed: float = param(0.1, doc="airspeed noise sigma_vV", units="m/s", lo=1e-6,
+                                  source=LU + " after (50)")
+    sigma_vane: float = param(0.0018, doc="AoA / sideslip vane noise", units="rad", lo=1e-9,
+                              source=LU + " after (50)")
+    sigma_attitude: float = param(0.0018, doc="Euler-angle noise", units="rad", lo=1e-9,
+                                  source=LU + " after (50)")
+    q_air: list[float] = param([0.0, 0.0, 0.0], doc="extra random-walk noise density on V, alpha, beta "
+                               "for air-mass motion (turbulence) the kinematic model does not see "
+                               "[m/s/sqrt(s), rad/sqrt(s), rad/sqrt(s)]; 0 = the paper")
+    integrator: Literal["heun", "rk4"] = param("heun", doc="integration of the sigma points over the "
+                                               "sample interval (32)")
+    init_state: list[float] = param([], doc="initial state [V, alpha, beta, phi, theta, psi]; "
+                                    "empty = the first measurements")
+    p0: list[float] = param([1e4, 1e-2, 1e-2, 1e-2, 1e-2, 1e-2], doc="initial covariance diagonal P_0")
+    window: int = param(10, doc="innovation-covariance window N of (66)", units="samples", lo=2)
+    eta: list[float] = param([5e-3, 2e-5, 2e-5], doc="stop of the initial update: |Delta C_ii| < eta_i (65)",
+                             source=LU + " III D")
+    threshold: list[float] = param([0.2, 1e-4, 5e-5], doc="FDI thresholds T_i on C_ii [m^2/s^2, rad^2, rad^2]",
+                                   source=LU + " III D")
+    variant: Literal["ats", "rts", "ukf"] = param("ats", doc="ats = ATS-UKF; rts / ukf: the paper's "
+                                                  "comparison filters (no FDI)")
+    fault_columns: Literal["flagged", "all"] = param("flagged", doc="faults the three-step update "
+                                                     "estimates: the flagged sensors, or all three")
+    measurement_model: Literal["simple", "vane"] = param("simple", doc="simple = (19)-(24); "
+                                                         "vane = real-life boom model (68)-(70)")
+    c_alpha0: float = param(0.0, doc="alpha vane offset C_alpha0 (69)", units="rad")
+    c_up: float = param(0.0, doc="up-wash factor C_up (69)")
+    x_alpha: float = param(0.0, doc="alpha vane position term x_alpha of (69) (paper's sign)", units="m")
+    c_beta0: float = param(0.0, doc="beta vane offset C_beta0 (70)", units="rad")
+    c_si: float = param(0.0, doc="side-wash factor C_si (70)")
+    x_beta: float = param(0.0, doc="beta vane position term x_beta of (70) (paper's sign)", units="m")
+    z_beta: float = param(0.0, doc="beta vane position term z_beta of (70)", units="m")
+    ofc_threshold: list[float] = param([0.5, 0.0087, 0.0087], doc="OFC thresholds +/- a on f_bar "
+                                       "[m/s, rad, rad]")
+    ofc_window_s: float = param(3.0, doc="OFC sliding window", units="s", lo=0.1)
+    ofc_excursions: int = param(3, doc="alternating threshold excursions in the window that make one "
+                                "full oscillation", lo=2)
+    ofc_hold_s: float = param(0.5, doc="OFC stays on this long after the last excursion", units="s", lo=0.0)
+    drift_t: float = param(4.0, doc="slope t-statistic above which a fault is a drift", lo=0.0)
+    drift_fraction: float = param(0.25, doc="and the slope explains at least this fraction of the fault",
+                                  lo=0.0)
+    drift_min_span_s: float = param(0.4, doc="fault estimate span needed before a drift is called",
+                                    units="s", lo=0.0)
+    stale_after_s: float = param(0.5, doc="a measurement older than this makes the pipeline stale",
+                                 units="s", lo=0.01)
+    max_gap_s: float = param(0.5, doc="IMU gap after which the filter restarts", units="s", lo=0.01)
+    meas_max_lag_s: float = param(0.05, doc="measurements older than this before the filter epoch are "
+                                  "not used in its update", units="s", lo=0.0)
+    alarm_raise_s: float = param(0.5, doc="raise hysteresis (lets the kind be characterised)", units="s",
+                                 lo=0.0)
+    alarm_clear_s: float = param(2.0, doc="clear hysteresis", units="s", lo=0.0)
+
+    def validate(self) -> None:
+        for name in ("q_air", "eta", "threshold", "ofc_threshold"):
+            _three(name, getattr(self, name))
+        if self.init_state and len(self.init_state) != 6:
+            raise ValueError(f"init_state: 6 values or none, got {len(self.init_state)}")
+        if len(self.p0) != 6 or min(self.p0) <= 0:
+            raise ValueError("p0: 6 positive values")
+        if min(self.threshold) <= 0 or min(self.eta) <= 0 or min(self.ofc_threshold) <= 0:
+            raise ValueError("threshold, eta and ofc_threshold must be positive")
+        if min(self.q_air) < 0:
+            raise ValueError("q_air must be >= 0")
+
+    # --- builders ---------------------------------------------------------------------
+    def tuning(self) -> UkfTuning:
+        return UkfTuning(
+            sigma_w=(self.sigma_accel,) * 3 + (self.sigma_gyro,) * 3,
+            sigma_v=(self.sigma_airspeed, self.sigma_vane, self.sigma_vane) + (self.sigma_attitude,) * 3,
+            alpha0=self.alpha0, beta0=self.beta0, kappa=self.kappa,
+            q_air=tuple(self.q_air), integrator=self.integrator)  # type: ignore[arg-type]
+
+    def config(self) -> AtsConfig:
+        return AtsConfig(window=self.window, eta=tuple(self.eta), threshold=tuple(self.threshold),  # type: ignore[arg-type]
+                         variant=self.variant, fault_columns=self.fault_columns)
+
+    def vane(self) -> VaneModel | None:
+        if self.measurement_model != "vane":
+            return None
+        return VaneModel(self.c_alpha0, self.c_up, self.x_alpha, self.c_beta0, self.c_si, self.x_beta,
+                         self.z_beta)
+
+
+class _SensorTrack:
+    """OFC, trend fit and characterisation of one air-data sensor."""
+
+    def __init__(self, i: int, p: AirdataParams) -> None:
+        self.i = i
+        self.p = p
+        self.ofc = OscillationDetector(p.ofc_threshold[i], p.ofc_window_s, p.ofc_excursions, p.ofc_hold_s)
+        self.trend = TrendFit()
+        self.detected = False
+
+    def update(self, t: float, flag: bool, f_hat: float, f_bar: float) -> bool:
+        ofc = self.ofc.update(t, f_bar)
+        d = flag or ofc
+        if d and not self.detected:
+            self.trend.reset(t)
+        if flag:
+            self.trend.add(t, f_hat)
+        self.detected = d
+        return d
+
+    def characterise(self) -> dict[str, Any]:
+        i, p = self.i, self.p
+        units = "m/s" if i == 0 else "rad"
+        if self.ofc.active:
+            return {"kind": "oscillatory", "magnitude": self.ofc.amplitude, "units": units,
+                    "period_s": self.ofc.period}
+        mean, b, sb, now = self.trend.fit()
+        span = self.trend.span
+        if (span >= p.drift_min_span_s and math.isfinite(sb) and abs(b) > p.drift_t * sb
+                and abs(b) * span >= p.drift_fraction * abs(now)):
+            return {"kind": "drift", "magnitude": now, "units": units, "rate": b,
+                    "rate_units": units + "/s" if i else "m/s^2"}
+        return {"kind": "bias", "magnitude": mean, "units": units}
+
+
+def _fmt(i: int, est: dict[str, Any]) -> tuple[str, str]:
+    """(message part, short text) of an estimate."""
+    kind, mag = est["kind"], est["magnitude"]
+    if mag != mag:
+        mag = 0.0
+    if i == 0:
+        val = f"{mag:+.1f}m/s" if kind != "oscillatory" else f"{abs(mag):.1f}m/s"
+    else:
+        d = math.degrees(mag)
+        val = f"{d:+.1f}deg" if kind != "oscillatory" else f"{abs(d):.1f}deg"
+    k = {"oscillatory": "osc"}.get(kind, kind)
+    return f"{kind} {val}", f"{LABEL[i]} {k} {val}"
+
+
+@register
+class AirdataPipeline(Pipeline):
+    """ATS-UKF air-data sensor FDD (see the module docstring)."""
+
+    name = "airdata"
+    triggers = ("ax",)
+    params_type = AirdataParams
+    required_signals = IMU + OUTPUTS
+    thresholds = {"C_V": "T_V", "C_alpha": "T_alpha", "C_beta": "T_beta"}
+
+    def __init__(self, params: AirdataParams, profile: Any) -> None:
+        super().__init__(params, profile)
+        self._ias = getattr(getattr(profile, "telemetry", None), "airspeed_kind", "TAS") == "IAS"
+        self._tuning = params.tuning()
+        self._config = params.config()
+        self._vane = params.vane()
+        self.filter: AtsUkf | None = None
+        self._pend: tuple[float, np.ndarray] | None = None
+        self._t_epoch = math.nan
+        self._last_used = dict.fromkeys(OUTPUTS, -math.inf)
+        self._tracks = [_SensorTrack(i, params) for i in range(P_FAULTS)]
+        self._T = tuple(params.threshold)
+        self.restarts = 0
+        self.series = {"mode": float(MODE_INIT)}
+
+    @property
+    def required(self) -> tuple[str, ...]:
+        return self.required_signals + (("rho",) if self._ias else ())
+
+    @staticmethod
+    def check_profile(params: AirdataParams, profile: Any) -> None:
+        params.validate()
+        if params.variant != "ats":
+            # comparison filters run without FDI: allowed, but say so at load
+            pass
+
+    # ------------------------------------------------------------------------------------
+    def _stale_reason(self, t: float, sig: SignalState) -> str:
+        lim = self.params.stale_after_s
+        for n in self.required:
+            age = sig.age(n, t)
+            if age > lim:
+                return f"no {n} for {age:.1f} s" if age < math.inf else f"no {n} yet"
+        return ""
+
+    def _restart(self) -> None:
+        """Forget the filter; the next samples start a new initial measurement update."""
+        self.filter = None
+        self._pend = None
+        self._t_epoch = math.nan
+        for tr in self._tracks:
+            tr.ofc.reset()
+            tr.detected = False
+
+    def step(self, t: float, sig: SignalState) -> list[Verdict]:
+        p: AirdataParams = self.params
+        if self._pend is not None and t <= self._pend[0]:
+            return []  # duplicate or out-of-order IMU sample
+        reason = self._stale_reason(t, sig)
+        if reason:
+            if not self.stale:
+                self._restart()
+            self.stale, self.stale_reason = True, reason
+            return []
+        self.stale, self.stale_reason = False, ""
+        if self._pend is not None and t - self._pend[0] > p.max_gap_s:
+            self._restart()  # IMU gap: the state cannot be propagated across it
+            self.restarts += 1
+        v = sig.value
+        u = np.array([v["ax"], v["ay"], v["az"], v["gyro_x"], v["gyro_y"], v["gyro_z"]])
+        pend, self._pend = self._pend, (t, u)
+        if pend is None:
+            return []
+        return self._epoch(pend[0], pend[1], t, sig)
+
+    def _measurements(self, te: float, sig: SignalState) -> tuple[np.ndarray, np.ndarray]:
+        v, tm = sig.value, sig.time
+        y = np.array([v[n] for n in OUTPUTS])
+        if self._ias:
+            y[0] = tas_from_ias(y[0], v["rho"])
+        lo = te - self.params.meas_max_lag_s
+        avail = np.array([tm[n] >= lo and tm[n] > self._last_used[n] for n in OUTPUTS])
+        for n, a in zip(OUTPUTS, avail, strict=True):
+            if a:
+                self._last_used[n] = tm[n]
+        return y, avail
+
+    def _epoch(self, te: float, u: np.ndarray, t: float, sig: SignalState) -> list[Verdict]:
+        p: AirdataParams = self.params
+        y, avail = self._measurements(te, sig)
+        if self.filter is None:
+            if not avail.all():
+                return []
+            x0 = np.array(p.init_state, float) if p.init_state else y.copy()
+            self.filter = AtsUkf(self._tuning, self._config, x0, np.diag(p.p0), self._vane)
+            self.filter.u_prev = u
+            self._t_epoch = te
+            return []
+        f = self.filter
+        dt = te - self._t_epoch
+        self._t_epoch = te
+        r = f.step(u, y, dt, avail)
+        s = self.series
+        s["mode"] = float(r.mode)
+        for k, name in enumerate(("V", "alpha", "beta", "phi", "theta", "psi")):
+            s[name] = float(f.x[k])
+        for i, suf in enumerate(SERIES_SUFFIX):
+            s["C_" + suf] = float(r.C[i])
+            s["T_" + suf] = self._T[i]
+            s["dC_" + suf] = float(f.dC[i])
+            s["fhat_" + suf] = float(r.f_hat[i])
+            s["f_" + suf] = float(r.f_bar[i])
+            s["FA_" + suf] = float(r.flags[i])
+        if r.mode == MODE_INIT:
+            for suf in SERIES_SUFFIX:
+                s["D_" + suf] = 0.0
+                s["OFC_" + suf] = 0.0
+            return []
+        out: list[Verdict] = []
+        for i, tr in enumerate(self._tracks):
+            d = tr.update(te, bool(r.flags[i]), float(r.f_hat[i]), float(r.f_bar[i]))
+            suf = SERIES_SUFFIX[i]
+            s["D_" + suf] = float(d)
+            s["OFC_" + suf] = float(tr.ofc.active)
+            est = tr.characterise() if d else {}
+            msg = short = ""
+            if d:
+                part, short = _fmt(i, est)
+                msg = (f"{SENSORS[i]} sensor fault, {part} (C={r.C[i]:.3g} > T={self._T[i]:.3g}"
+                       + (", oscillation" if tr.ofc.active else "") + ")")
+            out.append(Verdict(FAULTS[i], SENSORS[i], d, "critical", msg, short, est,
+                               {"C": float(r.C[i]), "T": self._T[i], "ofc": tr.ofc.active,
+                                "mode": MODE_NAMES[r.mode]}))
+        return out
+
+
+# ---------------------------------------------------------------------------------- calibrate
+def fit_thresholds(
+    C: np.ndarray, dC: np.ndarray, hours: float, pfa_per_hour: float, window: int, dt: float,
+    eta_quantile: float = 0.9, margin: float = 1.25,
+) -> tuple[list[float], list[float]]:
+    """Thresholds T_i and eta_i from fault-free samples of C_ii (n, 3) and Delta C_ii (n, 3).
+
+    C_ii is a window mean of N squared innovations, so a scaled chi-square (a gamma law) fits its
+    distribution; the shape and scale come from the sample mean and variance (moments, robust to
+    the samples' overlap). With one independent window per N dt seconds, a false-alarm rate of
+    ``pfa_per_hour`` is an exceedance probability p = pfa_per_hour N dt / 3600 per window, and
+    ``T_i`` is the gamma quantile 1 - p, never below ``margin`` times the largest C_ii seen.
+    ``eta_i`` is the ``eta_quantile`` of |Delta C_ii|: the initial update then ends within a few
+    steps of reaching the fault-free steady state.
+    """
+    from scipy.stats import gamma
+
+    if hours <= 0:
+        raise ValueError("no fault-free data")
+    p = min(max(pfa_per_hour * window * dt / 3600.0, 1e-300), 0.5)
+    T, eta = [], []
+    for i in range(3):
+        c = C[:, i][np.isfinite(C[:, i])]
+        m, var = float(np.mean(c)), float(np.var(c))
+        k = m * m / var if var > 0 else 1e6
+        q = float(gamma.isf(p, k, scale=var / m if m > 0 else 1.0))
+        T.append(max(q, margin * float(np.max(c))))
+        d = np.abs(dC[:, i][np.isfinite(dC[:, i])])
+        eta.append(float(np.quantile(d, eta_quantile)))
+    return T, eta
+
+
+def calibrate(logs: list[Path], profile_path: Path, out_path: Path, pfa_per_hour: float) -> str:
+    """Fit ``threshold`` (T) and ``eta`` of ``[pipelines.airdata]`` to fault-free ``logs`` replayed
+    with ``profile_path``, write the calibrated profile to ``out_path``; returns a summary."""
+    from ..profile import load_profile
+    from ..profile.edit import set_values
+    from ..replay import replay
+
+    prof = load_profile(profile_path)
+    if "airdata" not in prof.run:
+        raise ValueError(f"{profile_path}: pipelines.run has no airdata")
+    params: AirdataParams = prof.pipelines["airdata"]
+    Cs, dCs, seconds, dts = [], [], 0.0, []
+    for log in logs:
+        res = replay(log, airframe=str(profile_path), record_series=True)
+        for per in res.series.values():
+            s = per.get("airdata")
+            if not s or "C_V" not in s:
+                continue
+            ok = (s["mode"] >= 1) & np.isfinite(s["C_V"])
+            if ok.sum() < 10:
+                continue
+            t = s["t"][ok]
+            Cs.append(np.column_stack([s["C_V"][ok], s["C_alpha"][ok], s["C_beta"][ok]]))
+            dCs.append(np.column_stack([s["dC_V"][ok], s["dC_alpha"][ok], s["dC_beta"][ok]]))
+            seconds += float(t[-1] - t[0])
+            dts.append(float(np.median(np.diff(t))))
+    if not Cs:
+        raise ValueError("calibrate: no airdata series in the logs (is the profile's airdata running?)")
+    C, dC = np.vstack(Cs), np.vstack(dCs)
+    T, eta = fit_thresholds(C, dC, seconds / 3600.0, pfa_per_hour, params.window, float(np.median(dts)))
+    note = (f"calibrated on {len(logs)} fault-free log(s), {seconds / 3600:.2f} h, "
+            f"{pfa_per_hour:g} false alarms/h")
+    set_values(profile_path, out_path, {"pipelines.airdata.threshold": T, "pipelines.airdata.eta": eta},
+               note)
+    lines = [f"airdata: {note}"]
+    for i, suf in enumerate(SERIES_SUFFIX):
+        lines.append(f"  {suf:6s} T = {T[i]:.4g} (was {params.threshold[i]:.4g}), "
+                     f"eta = {eta[i]:.3g} (was {params.eta[i]:.3g}); max C seen {np.max(C[:, i]):.4g}")
+    return "\n".join(lines)
