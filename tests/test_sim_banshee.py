@@ -17,7 +17,8 @@ from groundfdi.sim import T0_UNIX, load_scenarios, simulate
 from groundfdi.sim import banshee as b
 from groundfdi.telemetry.encode import MavEmitter, TlogWriter
 
-FAULT_SCENARIOS = ("banshee_step", "banshee_ramp", "banshee_clog", "banshee_gradual_clog",
+FAULT_SCENARIOS = ("banshee_step", "banshee_ramp", "banshee_clog", "banshee_clog_frozen",
+                   "banshee_gradual_clog",
                    "banshee_leak", "banshee_icing_recovery", "banshee_takeoff_blocked",
                    "banshee_gps_fault", "banshee_propulsion_fault")
 ALL_SCENARIOS = ("banshee_nominal",) + FAULT_SCENARIOS
@@ -275,6 +276,16 @@ def test_takeoff_from_standstill_climbs_to_pattern() -> None:
     assert tr["alt"][-1] > p.pattern.field_elevation_m + 0.8 * p.pattern.alt_agl_m
 
 
+def test_engine_out_glides_down_and_the_log_ends_at_impact() -> None:
+    p = replace(_calm(duration_s=300.0), faults=(b.Fault("thrust_loss", 10.0, 1.0),))
+    d = b.run(p)
+    assert d.crash_t is not None and 60.0 < d.crash_t < 300.0
+    for s in d.streams.values():
+        assert s["t"][-1] <= d.crash_t
+    # the autopilot held altitude until alpha saturated, then the aircraft glided
+    assert d.truth["alpha"].max() == pytest.approx(d.airframe.alpha_max, abs=1e-3)
+
+
 # ---------------------------------------------------------------- faults in the log
 
 
@@ -304,6 +315,10 @@ def test_fault_visible_in_decoded_log(logs: dict, name: str) -> None:
     elif name == "banshee_clog":
         after = np.abs(dev[t > t0])
         assert np.percentile(after, 99) > 0.5 * f["magnitude"] > 3.0
+    elif name == "banshee_clog_frozen":
+        frozen = air[t > t0 + 1]
+        assert np.ptp(frozen) < 0.3  # only transducer noise is left
+        assert np.abs(dev[t > t0 + 30]).max() > 0.5 * f["magnitude"] > 3.0
     elif name in ("banshee_leak", "banshee_gradual_clog"):
         t_full = t0 + f["params"]["rise_s"]
         assert _window_median(t, rel, t_full + 2, end) == pytest.approx(-f["magnitude"],

@@ -318,6 +318,8 @@ class FlightData:
     streams: dict[str, dict[str, np.ndarray]]
     truth: dict[str, np.ndarray]
     faults: list[TruthFault]
+    #: time the aircraft hit the ground (the log ends there), None if it did not
+    crash_t: float | None = None
 
     def signals(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
         """The telemetry contract's SI signals as a decoder would produce them from the
@@ -614,6 +616,7 @@ def run(p: FlightParams) -> FlightData:
     gps_lag = int(round(sen.gps_latency_s / dt))
     prev_euler: tuple[float, float, float] | None = None
     realised: dict[int, float] = {}
+    crash_t: float | None = None
     fault_index = {id(f): k for k, f in enumerate(p.faults)}
     pitot_fault_ids = [fault_index[id(f)] for f in pitot.faults]
 
@@ -829,8 +832,9 @@ def run(p: FlightParams) -> FlightData:
             pn += vn * dt
             pe += ve * dt
             h -= vd * dt
-            if h < h_field:
-                raise RuntimeError(f"simulated aircraft hit the ground at t={t:.1f} s")
+            if h < h_field:  # loss of the aircraft: the log ends here
+                crash_t = t
+                break
 
     streams = _sensor_streams(p, af, rec, rngs=(rng_imu, rng_att, rng_gps, rng_misc), wind=(
         p.wind_speed, p.wind_dir_to))
@@ -841,7 +845,7 @@ def run(p: FlightParams) -> FlightData:
                  "vn", "ve", "vd", "alt", "engine_speed", "thrust", "drag", "alpha", "bank",
                  "rho", "on_ground")
         truth = {nm: arr[:, i] for i, nm in enumerate(names)}
-    return FlightData(p, af, tr, streams, truth, _truth_faults(p, realised))
+    return FlightData(p, af, tr, streams, truth, _truth_faults(p, realised), crash_t)
 
 
 def _ar1(rng: np.random.Generator, n: int, sigma: float, tau: float, dt: float) -> np.ndarray:
@@ -1025,6 +1029,9 @@ def scenario_params(name: str, seed: int = 1) -> FlightParams:
         pat = replace(base.pattern, leg_alt_offsets_m=(0.0, 0.0, 0.0, 60.0))
         return replace(base, pattern=pat, faults=(Fault("clog", 140.0, 0.0, mode="trapped",
                                                         detect_within_s=90.0),))
+    if name == "banshee_clog_frozen":
+        return replace(base, duration_s=240.0, faults=(Fault("clog", fault_t, 0.0, mode="frozen",
+                                                             detect_within_s=40.0),))
     if name == "banshee_gradual_clog":
         return replace(base, faults=(Fault("gradual_clog", fault_t, 0.3, rise_s=60.0,
                                            detect_within_s=80.0),))
@@ -1055,6 +1062,8 @@ SCENARIO_DOCS = {
     "banshee_step": "pitot step +8 m/s at 150 s (eq. 45)",
     "banshee_ramp": "pitot ramp 0.5 m/s^2 to +10 m/s from 150 s (eq. 46)",
     "banshee_clog": "pitot clog at 140 s, trapped total pressure; 60 m climb on leg 4",
+    "banshee_clog_frozen": "pitot reading frozen at 150 s; the autopilot idles the engine "
+                           "and the aircraft slows to the stall",
     "banshee_gradual_clog": "gradual clog from 150 s: reading 30 % low within 60 s (Fig. 12)",
     "banshee_leak": "pitot leak from 120 s: reading low by a factor growing to 25 % over 180 s",
     "banshee_icing_recovery": "pitot icing from 130 s to 35 % low, holds 30 s, melts by 250 s",
