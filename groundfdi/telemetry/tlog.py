@@ -147,9 +147,12 @@ def _next_ok(data: bytes, i: int, n: int, ts: int) -> bool:
 def _resync(data: bytes, start: int, n: int, last_ts: int | None) -> int:
     """Position of the next plausible record at or after ``start``, or -1."""
     i = start
+    a = b = -2  # next 0xFD / 0xFE at or after i + 8 (-1: none left), found once each: linear time
     while True:
-        a = data.find(b"\xfd", i + 8)
-        b = data.find(b"\xfe", i + 8)
+        if -1 < a < i + 8 or a == -2:
+            a = data.find(b"\xfd", i + 8)
+        if -1 < b < i + 8 or b == -2:
+            b = data.find(b"\xfe", i + 8)
         cands = [c for c in (a, b) if c >= 0]
         if not cands:
             return -1
