@@ -197,9 +197,13 @@ class AtsUkf:
         Xa[:, : 2 * L + 1] = Xp
         Xa[:, 2 * L + 1 : 3 * L + 1] = Xp[:, :1] - nsq  # (35)
         Xa[:, 3 * L + 1 :] = Xp[:, :1] + nsq
+        Dx = Xa - xp[:, None]
+        if self.vane is None:  # y = x (19)-(24): Y* = X*, so P_yy = P_xy + R
+            yh = Xa @ self.wm_a  # (37)
+            Pxy = (Dx * self.wc_a) @ Dx.T  # (38)
+            return yh, Pxy, Pxy + self.R  # (39)
         Ya = measure(Xa, u, self.vane)  # (36)
         yh = Ya @ self.wm_a  # (37)
-        Dx = Xa - xp[:, None]
         Dy = Ya - yh[:, None]
         Dyw = Dy * self.wc_a
         Pxy = Dx @ Dyw.T  # (38)
