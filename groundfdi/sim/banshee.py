@@ -47,7 +47,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterator
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -324,8 +324,9 @@ class FlightData:
     def signals(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
         """The telemetry contract's SI signals as a decoder would produce them from the
         packed log (preferred fields, MAVLink quantisation applied): name -> (t_boot, value).
-        VFR_HUD, RPM and WIND carry no boot time; their samples are given the boot
-        time of their record (same clock)."""
+        Times are sample times on the boot clock; VFR_HUD, RPM and WIND carry no boot
+        time in MAVLink and are given their sample time too (their records follow it by
+        at most 7 ms)."""
         s = self.streams
         off = self.params.boot_offset_s
         f32 = np.float32
@@ -1085,7 +1086,3 @@ def _register(name: str) -> None:
 for _name in SCENARIO_DOCS:
     _register(_name)
 
-
-def param_table(obj: Any) -> list[tuple[str, Any]]:
-    """(field, value) pairs of a parameter dataclass, for docs and reports."""
-    return [(f.name, getattr(obj, f.name)) for f in fields(obj)]
