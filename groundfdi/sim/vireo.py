@@ -36,6 +36,7 @@ use the same draws for the same seed.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import Literal
@@ -142,9 +143,11 @@ class VireoFlight:
     leg_a_m: float = 400.0
     leg_b_m: float = 250.0
     turn_direction: int = 1  # +1 right-hand pattern, -1 left-hand
-    k_heading: float = 1.0  # heading error -> roll command [rad/rad]
+    k_heading: float = 0.7  # heading error -> roll command [rad/rad]
     roll_max_deg: float = 30.0
-    roll_cmd_rate_deg_s: float = 60.0
+    roll_cmd_rate_deg_s: float = 30.0
+    #: (t_start [s], phi_cmd [deg]) pairs, piecewise constant; if given, replaces the pattern
+    roll_schedule: tuple[tuple[float, float], ...] = ()
     # turbulence and sensors
     turbulence: Literal["none", "light", "moderate"] = "light"
     sigma_rate_deg_s: float = 0.2  # p, q, r (paper's R for r, Sect. 3.3.2)
@@ -234,6 +237,50 @@ def van_loan(f: np.ndarray, gw: np.ndarray, qc: np.ndarray, dt: float) -> tuple[
     return phi, 0.5 * (qd + qd.T)
 
 
+def dryden_gusts(p: VireoFlight, n: int, rng: np.random.Generator) -> np.ndarray:
+    """Side gust v_g [m/s] and rolling gust p_g [rad/s] held over each of ``n`` control ticks.
+
+    The shaping filters of ``dryden_lateral`` are discretised exactly at the control
+    interval (``van_loan``): x_{k+1} = Phi x_k + w_k, w_k ~ N(0, Qd), [v_g, p_g]_k = C x_k.
+    The recursion runs as IIR filters (``scipy.signal.lfilter``) from x = 0 over a burn-in
+    of 10 side-gust correlation times L_v/V, discarded, so the sequence starts stationary.
+    Returns an (n, 2) array; the draws for a given generator do not depend on ``n``'s tail.
+    """
+    f, gw, c, qc, sc = dryden_lateral(p.airspeed, p.height_agl, p.turbulence)
+    if sc["sigma_w"] == 0.0:
+        return np.zeros((n, 2))
+    T = 1.0 / p.control_hz
+    phi, qd = van_loan(f, gw, qc, T)
+    burn = int(math.ceil(10.0 * sc["L_v"] / p.airspeed / T))
+    lq = np.linalg.cholesky(qd)
+    w = rng.standard_normal((burn + n, 3)) @ lq.T
+    out = np.zeros((burn + n, 2))
+    # block v (states 0, 1; inputs w0, w1) -> v_g; block p (state 2; input w2) -> p_g
+    for j in (0, 1):
+        e = np.zeros((2, 1))
+        e[j, 0] = 1.0
+        num, den = scipy.signal.ss2tf(phi[:2, :2], e, c[:1, :2], np.zeros((1, 1)))
+        out[:, 0] += scipy.signal.lfilter(num[0], den, w[:, j])
+    out[:, 1] = scipy.signal.lfilter([0.0, 1.0], [1.0, -phi[2, 2]], w[:, 2])
+    return out[burn:]
+
+
+@functools.lru_cache(maxsize=8)
+def _free_response_bounds(zeta: float, omega: float) -> np.ndarray:
+    """sup over t >= 0 of |[exp(Fa t)]_ij| for the servo Fa = [[0, 1], [-w^2, -2 z w]],
+    on a 0.1 ms grid over 10 time constants 1/(z w), plus a 5 % margin."""
+    fa = np.array([[0.0, 1.0], [-omega * omega, -2 * zeta * omega]])
+    dt = 1e-4
+    n = int(10.0 / (zeta * omega) / dt) + 1
+    step = scipy.linalg.expm(fa * dt)
+    e = np.eye(2)
+    sup = np.abs(e)
+    for _ in range(n):
+        e = step @ e
+        sup = np.maximum(sup, np.abs(e))
+    return sup * 1.05
+
+
 def _zoh(f: np.ndarray, g: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
     n, m = g.shape
     big = np.zeros((n + m, n + m))
@@ -272,9 +319,7 @@ class VireoPlant:
         self.Gu[:4, 3] = G_PGUST
         # bounds on the free actuator response from error e0 = delta - u and rate e1:
         # sup_t |[exp(Fa t)]_ij| (decays within 0.2 s; 5 % margin)
-        ts = np.linspace(0.0, 0.3, 3001)
-        resp = np.array([scipy.linalg.expm(fa * t) for t in ts[::10]])
-        sup = np.abs(resp).max(axis=0) * 1.05
+        sup = _free_response_bounds(z, w)
         self.c_pos = (sup[0, 0], sup[0, 1])
         self.c_rate = (sup[1, 0], sup[1, 1])
         # delay: delta(t) input = cmd(t - tau); tau = m T + f T
@@ -315,8 +360,15 @@ class VireoPlant:
                 return False
         return True
 
-    def _limit(self, x: np.ndarray) -> None:
+    def _limit(self, x: np.ndarray, x_old: np.ndarray, step_lim: float) -> None:
+        """Apply the rate limit (to the rate state and to the position change over the
+        sub-step) and the position limits (a surface on its stop has no outward rate)."""
         for i in (4, 6):
+            dx = x[i] - x_old[i]
+            if dx > step_lim:
+                x[i] = x_old[i] + step_lim
+            elif dx < -step_lim:
+                x[i] = x_old[i] - step_lim
             if x[i + 1] > self.rate:
                 x[i + 1] = self.rate
             elif x[i + 1] < -self.rate:
@@ -348,9 +400,11 @@ class VireoPlant:
                 k = max(1, math.ceil(h / self.max_substep - 1e-9))
                 phi, gam = self._mat(h / k)
                 du = gam @ u
+                step_lim = self.rate * (h / k)
                 for _ in range(k):
+                    x_old = x
                     x = phi @ x + du
-                    self._limit(x)
+                    self._limit(x, x_old, step_lim)
         self.X = x
 
 
@@ -373,21 +427,12 @@ def simulate_vireo(p: VireoFlight) -> VireoRun:
     n = int(round(p.duration_s * p.control_hz)) + 1
     dec = int(round(p.control_hz / p.telemetry_hz))
     ss = np.random.SeedSequence(p.seed)
-    rng_gust, rng_sens, rng_init = (np.random.default_rng(s) for s in ss.spawn(3))
+    rng_gust, rng_sens = (np.random.default_rng(s) for s in ss.spawn(2))
     plant = VireoPlant(p)
     V = p.airspeed
 
-    # turbulence: 3-state Dryden filter, exact discretisation at T, started stationary
-    f, gw, cg, qc, _ = dryden_lateral(V, p.height_agl, p.turbulence)
-    phig, qd = van_loan(f, gw, qc, T)
-    if np.any(qd):
-        lq = np.linalg.cholesky(qd + 1e-18 * np.eye(3))
-        p_inf = scipy.linalg.solve_discrete_lyapunov(phig, qd)
-        xg = np.linalg.cholesky(p_inf + 1e-18 * np.eye(3)) @ rng_init.standard_normal(3)
-        wg = rng_gust.standard_normal((n, 3)) @ lq.T
-    else:
-        xg = np.zeros(3)
-        wg = np.zeros((n, 3))
+    gust = dryden_gusts(p, n, rng_gust)
+    gust_v, gust_p = gust[:, 0].tolist(), gust[:, 1].tolist()
     sens = rng_sens.standard_normal((n, 7))
     s_rate = math.radians(p.sigma_rate_deg_s)
     s_ang = math.radians(p.sigma_angle_deg)
@@ -413,6 +458,8 @@ def simulate_vireo(p: VireoFlight) -> VireoRun:
     leg_n0 = leg_e0 = 0.0
     phi_cmd = 0.0
     integ = 0.0
+    schedule = [(ts, math.radians(deg)) for ts, deg in sorted(p.roll_schedule)]
+    i_sched = 0
     last_turn_t = -1e9
     pending = list(p.faults)
     injected: list[TruthFault] = []
@@ -422,8 +469,8 @@ def simulate_vireo(p: VireoFlight) -> VireoRun:
         t = k * T
         X = plant.X
         v, pr, rr, phi = X[0], X[1], X[2], X[3]
-        vg = cg[0, 0] * xg[0] + cg[0, 1] * xg[1]
-        pg = xg[2]
+        vg = gust_v[k]
+        pg = gust_p[k]
         e = sens[k]
         phi_m = phi + s_ang * e[0]
         p_m = pr + s_rate * e[1]
@@ -442,9 +489,15 @@ def simulate_vireo(p: VireoFlight) -> VireoRun:
             leg_hdg = _wrap(leg_hdg + p.turn_direction * math.pi / 2)
             leg_n0, leg_e0 = north, east
         herr = _wrap(leg_hdg - psi_m)
-        raw = max(-roll_max, min(roll_max, p.k_heading * herr))
+        if schedule:
+            while i_sched + 1 < len(schedule) and t >= schedule[i_sched + 1][0]:
+                i_sched += 1
+            raw = max(-roll_max, min(roll_max, schedule[i_sched][1] if t >= schedule[i_sched][0] else 0.0))
+            turning = abs(raw) >= math.radians(10.0)
+        else:
+            raw = max(-roll_max, min(roll_max, p.k_heading * herr))
+            turning = abs(herr) > math.radians(10.0)
         phi_cmd += max(-roll_rate, min(roll_rate, raw - phi_cmd))
-        turning = abs(herr) > math.radians(10.0)
         if turning:
             last_turn_t = t
         if turning and abs(phi_m) > 0.6 * roll_max:
@@ -514,7 +567,6 @@ def simulate_vireo(p: VireoFlight) -> VireoRun:
 
         # propagate one tick
         plant.step(dl, dr, vg, pg)
-        xg = phig @ xg + wg[k]
         psi = _wrap(psi + T * rr / (math.cos(phi) * cos_th))
         north += T * (V * math.cos(psi) - v * math.sin(psi))
         east += T * (V * math.sin(psi) + v * math.cos(psi))
