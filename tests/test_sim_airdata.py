@@ -337,3 +337,16 @@ def test_emission_does_not_depend_on_chunking() -> None:
         ad.emit(fl, MavEmitter(lambda t, d, buf=buf: buf.append(d)), chunk=chunk)
         out.append(b"".join(buf))
     assert out[0] == out[1]
+
+
+def test_logs_fly_the_citation_sysid(logs: dict[str, Path]) -> None:
+    """configs/monitor.toml maps the logs' system id to the citation profile."""
+    from groundfdi.profile import load_monitor_config
+
+    conn = mavutil.mavlink_connection(str(logs["airdata_nominal"]))
+    sysids = {conn.recv_match().get_srcSystem() for _ in range(50)}
+    assert sysids == {ad.FlightParams().sysid}
+    cfg = load_monitor_config(Path(__file__).parents[1] / "configs" / "monitor.toml")
+    assert cfg.profile_for(ad.FlightParams().sysid)[0] == "citation"
+    truth = json.loads(logs["airdata_table2"].with_name("airdata_table2.truth.json").read_text())
+    assert {f["sysid"] for f in truth["faults"]} == {ad.FlightParams().sysid}

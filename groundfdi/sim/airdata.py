@@ -331,7 +331,7 @@ class FlightParams:
     vanes: VaneModel = field(default_factory=VaneModel)
     faults: tuple[SensorFault, ...] = ()
     # --- telemetry
-    sysid: int = 1
+    sysid: int = 2  # configs/monitor.toml flies sysid 2 with the citation profile
     boot_offset_s: float = 30.0  # s, boot clock at the first record
     heartbeat_hz: float = 1.0
     gps_hz: float = 5.0
