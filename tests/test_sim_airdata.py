@@ -201,6 +201,9 @@ def test_fault_shapes() -> None:
     tt = np.linspace(50, 60, 101)[:-1]
     np.testing.assert_allclose(osc.value(tt), -2 * math.pi * np.sin(math.pi * tt) / 180,
                                atol=1e-12)
+    open_ended = ad.SensorFault("aoa", "bias", 5.0, None, 0.1)
+    np.testing.assert_allclose(open_ended.value(np.array([4.9, 5.0, 1e4])), [0, 0.1, 0.1])
+    assert open_ended.truth().t_end is None
     assert {f.units for f in ad.table2_faults()} == {"m/s", "rad/s", "m/s^2", "rad"}
     t2 = {(f.sensor, f.kind, f.t_start): f for f in ad.table2_faults()}
     assert t2[("airspeed", "drift", 30.0)].value(np.array([35.0]))[0] == pytest.approx(-1.0)
@@ -292,6 +295,9 @@ def test_fast_path_equals_log(logs: dict[str, Path]) -> None:
     sig = fl.signals()
     np.testing.assert_array_equal(sig["airspeed"], fl.y_m[:, 0])
     np.testing.assert_array_equal(sig["az"], fl.u_m[:, 2])
+    from groundfdi.atmosphere import isa_density
+
+    assert sig["rho"][-1] == pytest.approx(isa_density(fl.alt[-1]), rel=1e-12)
 
 
 def test_long_flight_stays_sane() -> None:

@@ -82,7 +82,7 @@ import numpy as np
 from scipy.integrate import cumulative_trapezoid
 from scipy.signal import lfilter
 
-from ..atmosphere import G0, LAPSE, P0, R_AIR, T0
+from ..atmosphere import G0, LAPSE, P0, R_AIR, RHO0, T0
 from ..telemetry.encode import MavEmitter
 from . import T0_UNIX, EmitterFactory, TruthFault, scenario
 
@@ -450,7 +450,8 @@ class Flight:
         return self.params.boot_offset_s + self.t
 
     def signals(self) -> dict[str, np.ndarray]:
-        """The samples under the SI signal names the decoder produces (100 Hz ones)."""
+        """The samples under the SI signal names the decoder produces (the 100 Hz ones,
+        plus ``alt`` and the ISA density ``rho`` on the same grid)."""
         ym, um = self.y_m, self.u_m
         return {
             "airspeed": ym[:, 0], "aoa": ym[:, 1], "ssa": ym[:, 2],
@@ -459,6 +460,7 @@ class Flight:
             "gyro_x": um[:, 3], "gyro_y": um[:, 4], "gyro_z": um[:, 5],
             "ax": um[:, 0], "ay": um[:, 1], "az": um[:, 2],
             "alt": self.alt,
+            "rho": RHO0 * (1.0 - LAPSE * self.alt / T0) ** (G0 / (R_AIR * LAPSE) - 1.0),
         }
 
     def truth_faults(self) -> list[TruthFault]:
