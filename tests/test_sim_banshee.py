@@ -131,7 +131,8 @@ def test_fast_path_is_the_logged_samples(logs: dict) -> None:
     t, air = sig["airspeed"]
     assert air.size == v["airspeed"].size
     np.testing.assert_array_equal(air, v["airspeed"])
-    np.testing.assert_allclose(t - data.params.boot_offset_s, v["t"] - 0.003, atol=1e-6)
+    np.testing.assert_allclose(t - data.params.boot_offset_s, v["t"] - b.STREAM_LATENCY["vfr_hud"],
+                               atol=1e-6)
     gs = sig["groundspeed"][1]
     np.testing.assert_allclose(gs, dec["GPS_RAW_INT"]["vel"] / 100, atol=1e-9)
     np.testing.assert_allclose(sig["vn"][1], dec["GLOBAL_POSITION_INT"]["vx"] / 100, atol=1e-9)

@@ -290,17 +290,19 @@ class FlightParams:
 # ----------------------------------------------------------------------------
 
 #: message streams, their emission order within one time step and record-time latency [s]
+#: (the slow messages first, so a pipeline triggered by the airspeed has them at t = 0)
 _STREAMS: tuple[tuple[str, str, float], ...] = (
     ("heartbeat", "heartbeat", 0.0),
     ("wind", "wind", 0.0005),
-    ("attitude", "attitude", 0.001),
-    ("highres_imu", "highres_imu", 0.002),
-    ("vfr_hud", "vfr_hud", 0.003),
-    ("gps", "gps_raw_int", 0.004),
-    ("global_position", "global_position_int", 0.005),
-    ("rpm", "rpm", 0.006),
-    ("scaled_pressure", "scaled_pressure", 0.007),
+    ("gps", "gps_raw_int", 0.001),
+    ("global_position", "global_position_int", 0.002),
+    ("scaled_pressure", "scaled_pressure", 0.003),
+    ("rpm", "rpm", 0.004),
+    ("highres_imu", "highres_imu", 0.005),
+    ("attitude", "attitude", 0.006),
+    ("vfr_hud", "vfr_hud", 0.007),
 )
+STREAM_LATENCY = {name: lat for name, _, lat in _STREAMS}
 
 
 @dataclass
@@ -605,7 +607,7 @@ def run(p: FlightParams) -> FlightData:
     kp_v, ki_v = 0.06, 0.015
     k_h, gamma_max = 0.25, math.radians(8.0)
     k_gamma = 1.2
-    k_chi, k_ct, chi_inf = 0.35, 0.01, math.radians(60.0)
+    k_chi, k_ct, chi_inf = 0.35, 0.004, math.radians(60.0)
     tan_bank = math.tan(pat.bank_max)
     tau_ap = 1.0  # autopilot airspeed filter [s]
     v_ap = 0.0 if p.takeoff else v_cmd
@@ -709,7 +711,7 @@ def run(p: FlightParams) -> FlightData:
             along = (pn - c0[0]) * dn + (pe - c0[1]) * de
             xtrack = -(pn - c0[0]) * de + (pe - c0[1]) * dn
             vg = math.hypot(vn, ve)
-            if along >= ll - vg * vg / (G0 * tan_bank):
+            if along >= ll - vg * vg / (G0 * tan_bank) - vg * af.tau_bank:
                 leg += 1
             chi_leg = math.atan2(de, dn)
             chi_c = chi_leg - chi_inf * (2.0 / math.pi) * math.atan(k_ct * xtrack)
