@@ -1,0 +1,338 @@
+"""The live monitor: links in, the same Router/Aircraft as replay, alarms out.
+
+asyncio, one thread. Per link a reader (``links.Link``: datagram protocol,
+stream reader, or a serial thread handing bytes to the loop) parses frames
+and calls ``Monitor.dispatch``; messages of a known aircraft go to that
+aircraft's bounded queue, drained by its own worker task, which calls
+``Aircraft.handle`` exactly as replay does. A housekeeping task steps the
+periodic pipelines of silent aircraft (``Aircraft.tick``) and watches for link
+loss; a heartbeat task sends our HEARTBEAT at 1 Hz on every link and output.
+
+Every event goes, in this order: the JSONL alarm log (flushed and fsync'd),
+then the alarm board (dashboard), the console, and STATUSTEXT on the
+aircraft's own links and every ``--statustext-out``. An alarm is therefore on
+disk before anybody is shown or sent it.
+
+Times: ``recv_t`` is the wall clock at reception (the aircraft's time base
+follows its boot clock as in replay); event ``t`` is seconds since the
+monitor started.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import time
+from collections import deque
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from ..aircraft import Aircraft, Router
+from ..events import Event
+from ..profile import MonitorConfig
+from ..sinks import JsonlAlarmLog
+from .board import AlarmBoard, AlarmEntry, ack_record
+from .links import Link, UdpOut, load_signing_key
+from .statustext_out import StatusEncoder, should_send
+
+QUEUE_MAX = 50_000  # messages waiting per aircraft before new ones are dropped (and counted)
+HOUSEKEEPING_S = 0.25
+HEARTBEAT_S = 1.0
+LINK_PIPELINE = "link"
+
+
+@dataclass
+class MonitorStats:
+    """Counters and latencies for the dashboard and the load benchmark."""
+
+    processed: int = 0
+    queue_dropped: int = 0
+    handle_errors: int = 0
+    statustext_sent: int = 0
+    heartbeats_sent: int = 0
+    max_backlog: int = 0
+    #: seconds from a packet's reception to the STATUSTEXT it caused being sent
+    latencies: deque[float] = field(default_factory=lambda: deque(maxlen=100_000))
+
+
+class Monitor:
+    """The daemon. ``await start()``, then ``await run(...)`` (or drive ``dispatch`` and
+    ``housekeeping`` by hand in tests), then ``await stop()``."""
+
+    def __init__(
+        self,
+        config: MonitorConfig,
+        connect: Iterable[str] = (),
+        statustext_out: Iterable[str] | None = None,
+        alarm_log: str | Path | None = None,
+        *,
+        allow_remote: bool = False,
+        signing_key: bytes | None = None,
+        require_signing: bool | None = None,
+        sinks: Iterable[Callable[[Event], None]] = (),
+        clock: Callable[[], float] = time.time,
+        queue_max: int = QUEUE_MAX,
+        fsync: bool = True,
+    ) -> None:
+        self.config = config
+        self.clock = clock
+        self.t0 = clock()
+        if signing_key is None and config.signing_key_file:
+            signing_key = load_signing_key(_relative_to(config.signing_key_file, config.path))
+        self.signing_key = signing_key
+        self.require_signing = config.require_signing if require_signing is None else require_signing
+        if self.require_signing and signing_key is None:
+            raise ValueError("require_signing is set but no signing key (signing_key_file) is given")
+        self.router = Router(config, on_new=self._on_new)
+        self.router.gcs.add(config.source_system)  # our own frames looping back are not aircraft
+        self.links = [Link(u, self.dispatch, signing_key=signing_key,
+                           require_signing=self.require_signing, allow_remote=allow_remote,
+                           clock=clock) for u in connect]
+        outs = list(config.statustext_out if statustext_out is None else statustext_out)
+        self.outputs = [UdpOut(u) for u in outs]
+        self.encoder = StatusEncoder(config.source_system, config.source_component, signing_key)
+        path = alarm_log if alarm_log is not None else config.alarm_log
+        self.log: JsonlAlarmLog | None = JsonlAlarmLog(path, fsync=fsync) if path else None
+        self.board = AlarmBoard()
+        self.sinks = list(sinks)
+        self.stats = MonitorStats()
+        self.lost: set[int] = set()
+        self.aircraft_links: dict[int, list[Link]] = {}
+        self.warnings: list[str] = []
+        self._queues: dict[int, asyncio.Queue[tuple[Any, float, float]]] = {}
+        self._tasks: list[asyncio.Task[Any]] = []
+        self._running = False
+        self._queue_max = queue_max
+        self._new_callbacks: list[Callable[[Aircraft], None]] = []
+
+    # ------------------------------------------------------------------ lifecycle
+    def preload(self) -> None:
+        """Load every configured profile (and the default) now: the first load imports the
+        pipelines (seconds), which must not happen while the first packets queue up."""
+        names = {e.profile for e in self.config.aircraft.values()} | {self.config.default_profile}
+        for name in sorted(names):
+            self.router._profile(name)
+
+    async def start(self) -> None:
+        self.preload()
+        self.t0 = self.clock()  # event times count from here
+        for link in self.links:
+            await link.open()
+        for out in self.outputs:
+            await out.open()
+        self._running = True
+        for ac in self.router.aircraft.values():
+            self._start_worker(ac)
+        self._tasks.append(asyncio.create_task(self._housekeeping_loop(), name="housekeeping"))
+        self._tasks.append(asyncio.create_task(self._heartbeat_loop(), name="heartbeat"))
+
+    async def run(self, stop: asyncio.Event | None = None, duration: float | None = None) -> None:
+        """Run until ``stop`` is set or ``duration`` seconds have passed."""
+        stop = stop or asyncio.Event()
+        try:
+            await asyncio.wait_for(stop.wait(), timeout=duration)
+        except TimeoutError:
+            pass
+
+    async def stop(self) -> None:
+        self._running = False
+        for t in self._tasks:
+            t.cancel()
+        for t in self._tasks:
+            try:
+                await t
+            except (asyncio.CancelledError, Exception):
+                pass
+        self._tasks.clear()
+        for link in self.links:
+            await link.close()
+        for out in self.outputs:
+            await out.close()
+        if self.log is not None:
+            self.log.close()
+            self.log = None
+
+    def on_new_aircraft(self, fn: Callable[[Aircraft], None]) -> None:
+        self._new_callbacks.append(fn)
+
+    # ------------------------------------------------------------------ ingest
+    def dispatch(self, link: Link | None, addr: Any, msg: Any, recv_t: float) -> None:
+        """A message accepted by a link: queue it for its aircraft's worker, or (a new
+        system id, or no workers running) route it at once."""
+        mono = time.perf_counter()
+        sysid = msg.get_srcSystem()
+        q = self._queues.get(sysid)
+        if q is not None:
+            if q.qsize() >= self._queue_max:
+                self.stats.queue_dropped += 1
+                return
+            q.put_nowait((msg, recv_t, mono))
+            if link is not None:
+                self._note_link(sysid, link)
+            return
+        try:
+            events = self.router.route(msg, recv_t, recv_t - self.t0)
+        except Exception:  # a decoder bug on one odd message must not stop the monitor
+            self.stats.handle_errors += 1
+            return
+        self.stats.processed += 1
+        if link is not None and sysid in self.router.aircraft:
+            self._note_link(sysid, link)
+        if events:
+            self.emit(events, mono)
+
+    def _note_link(self, sysid: int, link: Link) -> None:
+        lst = self.aircraft_links.setdefault(sysid, [])
+        if link not in lst:
+            lst.append(link)
+
+    def _on_new(self, ac: Aircraft) -> None:
+        for w in self.router.warnings[len(self.warnings):]:
+            self.warnings.append(w)
+            self._print_warning(w)
+        if self._running:
+            self._start_worker(ac)
+        for fn in self._new_callbacks:
+            fn(ac)
+
+    def _start_worker(self, ac: Aircraft) -> None:
+        if ac.sysid in self._queues:
+            return
+        q: asyncio.Queue[tuple[Any, float, float]] = asyncio.Queue()
+        self._queues[ac.sysid] = q
+        self._tasks.append(asyncio.create_task(self._worker(ac, q), name=f"sys{ac.sysid}"))
+
+    async def _worker(self, ac: Aircraft, q: asyncio.Queue[tuple[Any, float, float]]) -> None:
+        stats = self.stats
+        t0 = self.t0
+        handle = ac.handle
+        while True:
+            item = await q.get()
+            n = q.qsize()
+            if n > stats.max_backlog:
+                stats.max_backlog = n
+            batch = [item]
+            for _ in range(min(n, 255)):
+                batch.append(q.get_nowait())
+            for msg, recv_t, mono in batch:
+                try:
+                    events = handle(msg, recv_t, recv_t - t0)
+                except Exception:
+                    stats.handle_errors += 1
+                    continue
+                if events:
+                    self.emit(events, mono)
+            stats.processed += len(batch)
+            if len(batch) > 1:
+                await asyncio.sleep(0)  # let the other aircraft and the readers in
+
+    def backlog(self) -> int:
+        return sum(q.qsize() for q in self._queues.values())
+
+    # ------------------------------------------------------------------ housekeeping
+    async def _housekeeping_loop(self) -> None:
+        while True:
+            await asyncio.sleep(HOUSEKEEPING_S)
+            try:
+                self.housekeeping()
+            except Exception:
+                self.stats.handle_errors += 1
+
+    def housekeeping(self, now: float | None = None) -> None:
+        """Link-loss watch and periodic pipeline steps of silent aircraft."""
+        now = self.clock() if now is None else now
+        t_rel = now - self.t0
+        for ac in list(self.router.aircraft.values()):
+            heard = ac.link.last_heard
+            q = self._queues.get(ac.sysid)
+            if q is not None and q.qsize():
+                continue  # messages waiting: not silent, the worker is behind
+            silent = now - heard if heard == heard else math.inf
+            if silent > self.config.link_lost_s and ac.sysid not in self.lost:
+                self.lost.add(ac.sysid)
+                self.emit([Event(t_rel, ac.t, ac.sysid, LINK_PIPELINE, "link_lost", "telemetry",
+                                 "raised", "warning",
+                                 f"sys{ac.sysid}: no telemetry for {silent:.1f} s (no fault alarm "
+                                 "can be raised while the link is lost)",
+                                 evidence={"silent_s": round(silent, 2)}, short="")])
+            elif silent <= self.config.link_lost_s and ac.sysid in self.lost:
+                self.lost.discard(ac.sysid)
+                self.emit([Event(t_rel, ac.t, ac.sysid, LINK_PIPELINE, "link_lost", "telemetry",
+                                 "cleared", "warning", f"sys{ac.sysid}: telemetry back")])
+            evs = ac.tick(now, t_rel)
+            if evs:
+                self.emit(evs)
+
+    async def _heartbeat_loop(self) -> None:
+        while True:
+            try:
+                self.send_heartbeat()
+            except Exception:
+                self.stats.handle_errors += 1
+            await asyncio.sleep(HEARTBEAT_S)
+
+    def send_heartbeat(self) -> None:
+        data = self.encoder.heartbeat()
+        for link in self.links:
+            link.send(data)
+        for out in self.outputs:
+            out.send(data)
+        self.stats.heartbeats_sent += 1
+
+    # ------------------------------------------------------------------ alarms out
+    def emit(self, events: list[Event], recv_mono: float | None = None) -> None:
+        """Log (first), show, send."""
+        unix = self.clock()
+        for ev in events:
+            if self.log is not None:
+                rec = ev.to_dict()
+                rec["unix"] = round(unix, 3)
+                self.log.write(rec)
+            self.board.apply(ev, unix)
+            for s in self.sinks:
+                try:
+                    s(ev)
+                except Exception:
+                    self.stats.handle_errors += 1
+            if should_send(ev):
+                data = self.encoder.statustext(ev)
+                for link in self.aircraft_links.get(ev.sysid, ()):
+                    link.send(data, ev.sysid)
+                for out in self.outputs:
+                    out.send(data)
+                self.stats.statustext_sent += 1
+                if recv_mono is not None:
+                    self.stats.latencies.append(time.perf_counter() - recv_mono)
+
+    def acknowledge(self, index: int | None = None) -> list[AlarmEntry]:
+        """The operator acknowledges alarm ``index`` (1-based as listed) or all: the bell
+        stops, and each acknowledgement is logged with its time."""
+        unix = self.clock()
+        done = self.board.acknowledge(index, unix)
+        for e in done:
+            ac = self.router.aircraft.get(e.sysid)
+            if ac is not None:
+                st = ac.alarms.get(e.pipeline)
+                if st is not None and f"{e.fault}/{e.sensor}" in st.states:
+                    st.states[f"{e.fault}/{e.sensor}"].acknowledged = True
+            if self.log is not None:
+                self.log.write(ack_record(e, unix - self.t0, unix, ac.t if ac else math.nan))
+        return done
+
+    def _print_warning(self, w: str) -> None:
+        for s in self.sinks:
+            con = getattr(s, "console", None)
+            if con is not None:
+                con.print(f"[yellow]warning:[/] {w}", highlight=False)
+                return
+
+
+def _relative_to(path: str, config_path: str) -> Path:
+    p = Path(path).expanduser()
+    if not p.is_absolute() and config_path:
+        cand = Path(config_path).parent / p
+        if cand.exists() or not p.exists():
+            return cand
+    return p

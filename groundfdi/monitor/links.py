@@ -1,0 +1,388 @@
+"""MAVLink links of the live monitor: asyncio transports feeding pymavlink's parser.
+
+A ``Link`` owns one pymavlink ``MAVLink`` parser (with the signing state), its
+counters, and the addresses it has heard each system id from, so a reply
+(STATUSTEXT, HEARTBEAT) goes back the way the aircraft came in. Reading never
+blocks the event loop:
+
+- ``udpin:HOST:PORT`` (alias ``udp:``): listen on a UDP port;
+- ``udpout:HOST:PORT``: send to a UDP peer (a router's output), receive its replies;
+- ``tcp:HOST:PORT``: connect to a TCP server (asyncio stream);
+- anything else (``/dev/ttyUSB0`` or ``/dev/ttyUSB0,57600``): a serial port read by
+  pymavlink's connection in a thread, handing bytes to the loop.
+
+Every UDP datagram is parsed on its own: bytes left over at its end (a torn or
+junk frame) are counted and dropped, so junk from one sender can never swallow
+the next sender's frame. A listener binds to loopback unless ``allow_remote``.
+
+Signing (MAVLink 2): with a key, signed packets are checked (a wrong signature
+or a replayed timestamp is dropped and counted); with ``require_signing``,
+unsigned packets are dropped and counted too. Dropped packets never reach the
+router.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import hashlib
+import ipaddress
+import socket
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+Address = Any  # a (host, port) tuple for UDP, None for stream links
+#: called for every accepted message: (link, sender address, message, receive unix time)
+MessageHandler = Callable[["Link", Address, Any, float], None]
+
+_MAGIC = (0xFD, 0xFE)
+_SIGNING_EPOCH = 1_420_070_400  # 2015-01-01, the MAVLink 2 signing timestamp epoch
+
+
+def load_signing_key(path: str | Path) -> bytes:
+    """The 32-byte signing key from ``path``: 64 hex digits, or a passphrase that is
+    hashed with SHA-256 (as MAVProxy's ``signing setup PASSPHRASE`` does)."""
+    text = Path(path).read_text(encoding="utf-8").strip()
+    if not text:
+        raise ValueError(f"{path}: empty signing key file")
+    try:
+        raw = bytes.fromhex(text)
+    except ValueError:
+        raw = b""
+    if len(raw) == 32:
+        return raw
+    return hashlib.sha256(text.encode("utf-8")).digest()
+
+
+def signing_timestamp(now: float | None = None) -> int:
+    """MAVLink 2 signing timestamp: 10 µs units since 2015-01-01."""
+    now = time.time() if now is None else now
+    return int(max(0.0, now - _SIGNING_EPOCH) * 100_000)
+
+
+def setup_signing(mav: mavlink2.MAVLink, key: bytes | None, sign_outgoing: bool, require: bool,
+                  link_id: int = 0) -> None:
+    """Configure a pymavlink parser/encoder for signing (no-op without a key)."""
+    if key is None:
+        return
+    mav.signing.secret_key = key
+    mav.signing.link_id = link_id
+    mav.signing.timestamp = signing_timestamp()
+    mav.signing.sign_outgoing = sign_outgoing
+    # pymavlink asks this for unsigned *and* wrongly signed packets; the latter are
+    # dropped after parsing (``Link._accept``), so accepting here only lets unsigned in
+    mav.signing.allow_unsigned_callback = (lambda _mav, _msgid: not require)
+
+
+@dataclass
+class LinkCounters:
+    """What a link has received and dropped."""
+
+    datagrams: int = 0
+    bytes: int = 0
+    messages: int = 0  # accepted and handed to the router
+    junk: int = 0  # bad prefix / CRC / length / torn frame
+    unknown_msgid: int = 0
+    unsigned_dropped: int = 0
+    bad_signature_dropped: int = 0
+    sent: int = 0
+    send_errors: int = 0
+    by_sysid: dict[int, int] = field(default_factory=dict)
+
+    @property
+    def dropped(self) -> int:
+        return self.junk + self.unsigned_dropped + self.bad_signature_dropped
+
+
+class Link:
+    """One MAVLink link (see the module docstring for the URL forms)."""
+
+    def __init__(self, url: str, on_message: MessageHandler, *, signing_key: bytes | None = None,
+                 require_signing: bool = False, allow_remote: bool = False,
+                 clock: Callable[[], float] = time.time) -> None:
+        self.url = url
+        self.kind, self.host, self.port, self.baud = parse_url(url)
+        if self.kind == "udpin" and not allow_remote and not is_loopback(self.host):
+            raise ValueError(f"{url}: listening on a non-loopback address needs --allow-remote")
+        self.on_message = on_message
+        self.require_signing = require_signing and signing_key is not None
+        self.signing = signing_key is not None
+        self.parser = mavlink2.MAVLink(None)
+        self.parser.robust_parsing = True
+        setup_signing(self.parser, signing_key, sign_outgoing=False, require=self.require_signing)
+        self.counters = LinkCounters()
+        self.peers: dict[int, Address] = {}  # sysid -> last address heard from (UDP)
+        self.clock = clock
+        self._transport: Any = None
+        self._writer: asyncio.StreamWriter | None = None
+        self._tasks: list[asyncio.Task[Any]] = []
+        self._serial: Any = None
+        self._thread: threading.Thread | None = None
+        self._closing = False
+        self.local_address: Address = None
+
+    # ------------------------------------------------------------------ open/close
+    async def open(self) -> None:
+        loop = asyncio.get_running_loop()
+        if self.kind == "udpin":
+            self._transport, _ = await loop.create_datagram_endpoint(
+                lambda: _UdpProtocol(self), local_addr=(self.host, self.port))
+        elif self.kind == "udpout":
+            local = "127.0.0.1" if is_loopback(self.host) else "0.0.0.0"
+            self._transport, _ = await loop.create_datagram_endpoint(
+                lambda: _UdpProtocol(self), local_addr=(local, 0), remote_addr=(self.host, self.port))
+        elif self.kind == "tcp":
+            reader, self._writer = await asyncio.open_connection(self.host, self.port)
+            self._tasks.append(asyncio.create_task(self._read_stream(reader)))
+        else:
+            self._open_serial(loop)
+        if self._transport is not None:
+            self.local_address = self._transport.get_extra_info("sockname")
+
+    def _open_serial(self, loop: asyncio.AbstractEventLoop) -> None:
+        from pymavlink import mavutil
+
+        self._serial = mavutil.mavlink_connection(self.host, baud=self.baud or 57600)
+
+        def reader() -> None:
+            while not self._closing:
+                try:
+                    data = self._serial.recv(4096)
+                except Exception:  # the port went away: stop reading, the dashboard shows it
+                    break
+                if data:
+                    loop.call_soon_threadsafe(self.feed_stream, bytes(data), self.clock())
+                else:
+                    time.sleep(0.005)
+
+        self._thread = threading.Thread(target=reader, name=f"serial {self.host}", daemon=True)
+        self._thread.start()
+
+    async def _read_stream(self, reader: asyncio.StreamReader) -> None:
+        while True:
+            data = await reader.read(65536)
+            if not data:
+                return
+            self.feed_stream(data, self.clock())
+
+    async def close(self) -> None:
+        self._closing = True
+        for t in self._tasks:
+            t.cancel()
+        if self._transport is not None:
+            self._transport.close()
+        if self._writer is not None:
+            self._writer.close()
+        if self._serial is not None:
+            if self._thread is not None:
+                self._thread.join(timeout=1.0)
+            self._serial.close()
+
+    # ------------------------------------------------------------------ receive
+    def feed_datagram(self, data: bytes, addr: Address, recv_t: float) -> None:
+        """Parse one UDP datagram on its own (leftover bytes are junk)."""
+        c = self.counters
+        c.datagrams += 1
+        c.bytes += len(data)
+        start = _first_magic(data)
+        if start < 0:
+            c.junk += 1
+            return
+        if start:
+            c.junk += 1
+            data = data[start:]
+        self._parse(data, addr, recv_t)
+        p = self.parser
+        if len(p.buf) - p.buf_index:
+            c.junk += 1
+            _reset_parser(p)
+
+    def feed_stream(self, data: bytes, recv_t: float) -> None:
+        """Parse a chunk of a byte stream (TCP, serial): frames may span chunks."""
+        c = self.counters
+        c.datagrams += 1
+        c.bytes += len(data)
+        self._parse(data, None, recv_t)
+
+    def _parse(self, data: bytes, addr: Address, recv_t: float) -> None:
+        try:
+            msgs = self.parser.parse_buffer(data)
+        except Exception:  # robust parsing should not raise; never let a packet kill the link
+            self.counters.junk += 1
+            _reset_parser(self.parser)
+            return
+        if not msgs:
+            return
+        for m in msgs:
+            if self._accept(m):
+                sysid = m.get_srcSystem()
+                c = self.counters
+                c.messages += 1
+                c.by_sysid[sysid] = c.by_sysid.get(sysid, 0) + 1
+                if addr is not None:
+                    self.peers[sysid] = addr
+                self.on_message(self, addr, m, recv_t)
+
+    def _accept(self, m: Any) -> bool:
+        c = self.counters
+        mtype = m.get_type()
+        if mtype == "BAD_DATA":
+            reason = getattr(m, "reason", "")
+            if reason == "Invalid signature":
+                if _is_signed(m.data):
+                    c.bad_signature_dropped += 1
+                else:
+                    c.unsigned_dropped += 1
+            else:
+                c.junk += 1
+            return False
+        if mtype.startswith("UNKNOWN"):
+            c.unknown_msgid += 1
+            return False
+        if self.signing and not m.get_signed() and _is_signed(m.get_msgbuf()):
+            # a signed frame whose signature failed but that the unsigned callback let in
+            c.bad_signature_dropped += 1
+            return False
+        return True
+
+    # ------------------------------------------------------------------ send
+    def send(self, data: bytes, sysid: int | None = None) -> int:
+        """Send ``data`` on this link: to the address ``sysid`` was heard from, or to every
+        known peer (UDP listener), or down the stream. Returns the number of sends."""
+        n = 0
+        try:
+            if self.kind == "udpin":
+                if self._transport is None:
+                    return 0
+                addrs = [self.peers[sysid]] if sysid in self.peers else (
+                    [] if sysid is not None else list(dict.fromkeys(self.peers.values())))
+                for a in addrs:
+                    self._transport.sendto(data, a)
+                    n += 1
+            elif self.kind == "udpout":
+                if self._transport is not None:
+                    self._transport.sendto(data)
+                    n = 1
+            elif self.kind == "tcp":
+                if self._writer is not None:
+                    self._writer.write(data)
+                    n = 1
+            elif self._serial is not None:
+                self._serial.write(data)
+                n = 1
+        except OSError:
+            self.counters.send_errors += 1
+            return 0
+        self.counters.sent += n
+        return n
+
+    def describe(self) -> str:
+        if self.local_address and self.kind == "udpin":
+            return f"udpin:{self.local_address[0]}:{self.local_address[1]}"
+        return self.url
+
+
+class _UdpProtocol(asyncio.DatagramProtocol):
+    def __init__(self, link: Link) -> None:
+        self.link = link
+
+    def datagram_received(self, data: bytes, addr: Address) -> None:
+        link = self.link
+        try:
+            link.feed_datagram(data, addr, link.clock())
+        except Exception:  # a bug downstream must not stop the transport reading
+            link.counters.junk += 1
+
+    def error_received(self, exc: Exception) -> None:  # ICMP port unreachable on udpout etc.
+        self.link.counters.send_errors += 1
+
+
+class UdpOut:
+    """A send-only MAVLink output (``--statustext-out udpout:HOST:PORT`` or
+    ``udp:HOST:PORT``): a datagram endpoint that never reads into the router."""
+
+    def __init__(self, url: str) -> None:
+        kind, self.host, self.port, _ = parse_url(url)
+        if kind not in ("udpout", "udpin"):
+            raise ValueError(f"{url}: --statustext-out takes udpout:HOST:PORT")
+        self.url = url
+        self._transport: Any = None
+        self.sent = 0
+        self.errors = 0
+
+    async def open(self) -> None:
+        loop = asyncio.get_running_loop()
+        local = "127.0.0.1" if is_loopback(self.host) else "0.0.0.0"
+        self._transport, _ = await loop.create_datagram_endpoint(
+            asyncio.DatagramProtocol, local_addr=(local, 0), remote_addr=(self.host, self.port))
+
+    def send(self, data: bytes) -> int:
+        if self._transport is None:
+            return 0
+        try:
+            self._transport.sendto(data)
+        except OSError:
+            self.errors += 1
+            return 0
+        self.sent += 1
+        return 1
+
+    async def close(self) -> None:
+        if self._transport is not None:
+            self._transport.close()
+
+
+# ---------------------------------------------------------------------- helpers
+def parse_url(url: str) -> tuple[str, str, int, int]:
+    """(kind, host, port, baud) of a link URL; kind is udpin/udpout/tcp/serial."""
+    for prefix, kind in (("udpin:", "udpin"), ("udp:", "udpin"), ("udpout:", "udpout"),
+                         ("tcp:", "tcp")):
+        if url.startswith(prefix):
+            rest = url[len(prefix):]
+            host, _, port = rest.rpartition(":")
+            if not port.isdigit() or not host:
+                raise ValueError(f"{url}: expected {prefix}HOST:PORT")
+            return kind, host, int(port), 0
+    if url.startswith(("tcpin:", "udpbcast:", "wsserver:")):
+        raise ValueError(f"{url}: unsupported link type")
+    path, _, baud = url.partition(",")
+    if not path:
+        raise ValueError(f"{url}: empty link URL")
+    return "serial", path, 0, int(baud) if baud.isdigit() else 0
+
+
+def is_loopback(host: str) -> bool:
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        try:
+            return ipaddress.ip_address(socket.gethostbyname(host)).is_loopback
+        except OSError:
+            return False
+
+
+def _first_magic(data: bytes) -> int:
+    a = data.find(b"\xfd")
+    b = data.find(b"\xfe")
+    if a < 0:
+        return b
+    if b < 0:
+        return a
+    return min(a, b)
+
+
+def _is_signed(buf: Any) -> bool:
+    return bool(buf) and len(buf) > 2 and buf[0] == 0xFD and bool(buf[2] & mavlink2.MAVLINK_IFLAG_SIGNED)
+
+
+def _reset_parser(p: mavlink2.MAVLink) -> None:
+    p.buf = bytearray()
+    p.buf_index = 0
+    p.expected_length = mavlink2.HEADER_LEN_V1 + 2
