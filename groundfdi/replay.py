@@ -53,9 +53,12 @@ def replay(
     n = 0
     wall0 = time.perf_counter()
     route = router.route
+    tick_at = 0.0
     for recv_t, msg in source:
         if first is None:
-            first = recv_t
+            first = tick_at = recv_t
+        if recv_t >= tick_at:
+            tick_at = _tick_silent(router, tick_at, recv_t, first, sinks)
         last = recv_t
         n += 1
         events = route(msg, recv_t, recv_t - first)
@@ -102,6 +105,22 @@ def replay(
         if record_series:
             series[sysid] = ac.series_arrays()
     return ReplayResult(report, router, stats, series)
+
+
+def _tick_silent(router: Router, tick_at: float, recv_t: float, first: float,
+                 sinks: list[Callable[[Event], None]]) -> float:
+    """Silence is time too: as the live monitor's housekeeping does, step the periodic
+    pipelines (health: "signal missing") of aircraft not heard for a second, once per
+    second of record time up to ``recv_t``. Returns the next tick time."""
+    tick_at = max(tick_at, recv_t - 3600.0)  # bound the work of a clock jump
+    while tick_at <= recv_t:
+        for ac in router.aircraft.values():
+            if tick_at - ac.link.last_heard >= 1.0:
+                for ev in ac.tick(tick_at, tick_at - first):
+                    for s in sinks:
+                        s(ev)
+        tick_at += 1.0
+    return tick_at
 
 
 def write_report(report: dict[str, Any], path: str | Path) -> None:
