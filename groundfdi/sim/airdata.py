@@ -119,6 +119,10 @@ class Manoeuvre:
     unit_s: float = 1.0
     edge_s: float = 0.5
 
+    def __post_init__(self) -> None:
+        if not (self.unit_s > 0 and 0 < self.edge_s <= self.unit_s):
+            raise ValueError(f"3-2-1-1 needs unit_s > 0 and 0 < edge_s <= unit_s: {self}")
+
     def signal(self, t: np.ndarray) -> np.ndarray:
         """The smoothed unit 3-2-1-1 (times ``amplitude``) at times ``t``."""
         u = self.unit_s
@@ -337,6 +341,14 @@ class FlightParams:
     gps_hz: float = 5.0
     global_position_hz: float = 10.0
     throttle: float = 0.6
+
+    def __post_init__(self) -> None:
+        if not (self.duration_s >= 0 and self.dt > 0 and self.v0 > 0):
+            raise ValueError("FlightParams needs duration_s >= 0, dt > 0 and v0 > 0")
+        for name in ("tau_v", "tau_alpha", "tau_beta", "tau_theta", "tau_phi", "tau_alt",
+                     "turbulence_length"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"FlightParams.{name} must be > 0")
 
 
 # --------------------------------------------------------------------------- model
