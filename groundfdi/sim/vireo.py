@@ -654,8 +654,8 @@ VIREO_SCENARIOS: dict[str, tuple[str, float, tuple[StuckElevon, ...]]] = {
         "Vireo, left elevon stuck at -5 deg in a straight-and-level leg", 90.0,
         (StuckElevon("left", -5.0, 45.0, "level"),)),
     "vireo_left_stuck_turn": (
-        "Vireo, left elevon stuck at +3 deg in a banked turn (inside the tolerable [-7, +5] deg)", 90.0,
-        (StuckElevon("left", 3.0, 40.0, "turn"),)),
+        "Vireo, left elevon stuck at -5 deg in a banked turn", 90.0,
+        (StuckElevon("left", -5.0, 40.0, "turn"),)),
 }
 
 

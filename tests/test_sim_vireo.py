@@ -1,0 +1,334 @@
+"""Vireo lateral simulator: model, actuator, delay, controller, faults, logs."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import scipy.integrate
+import scipy.linalg
+from pymavlink import mavutil
+
+from groundfdi.sim import T0_UNIX, load_scenarios, simulate
+from groundfdi.sim.vireo import (
+    A_LAT,
+    B_LAT2,
+    PWM_CHANNEL_LEFT,
+    PWM_CHANNEL_RIGHT,
+    PWM_SIGN,
+    PWM_TRIM_US,
+    PWM_US_PER_DEG,
+    VIREO_SCENARIOS,
+    StuckElevon,
+    VireoFlight,
+    VireoPlant,
+    dryden_gusts,
+    dryden_lateral,
+    simulate_vireo,
+    van_loan,
+)
+
+DEG = math.pi / 180.0
+
+
+def _calm(**kw: object) -> VireoFlight:
+    return VireoFlight(turbulence="none", **kw)  # type: ignore[arg-type]
+
+
+def _open_loop(p: VireoFlight, n: int, k0: int, dl: float, dr: float, force: bool = False
+               ) -> tuple[np.ndarray, VireoPlant]:
+    """Plant states at each tick; commands step from trim to (dl, dr) at tick k0."""
+    plant = VireoPlant(p)
+    trim = math.radians(p.elevator_trim_deg)
+    xs = np.empty((n + 1, 8))
+    xs[0] = plant.X
+    for k in range(n):
+        cl, cr = (dl, dr) if k >= k0 else (trim, trim)
+        plant.step(cl, cr, force_substeps=force)
+        xs[k + 1] = plant.X
+    return xs, plant
+
+
+def _continuous_reference(p: VireoFlight, t: np.ndarray, t_switch: float, dl: float, dr: float) -> np.ndarray:
+    """Independent RK integration of the continuous 8-state model with the input switching
+    from trim to (dl, dr) at t_switch (command time + delay); no limits reached."""
+    w, z = p.actuator_omega, p.actuator_zeta
+    trim = math.radians(p.elevator_trim_deg)
+
+    def f(tt: float, x: np.ndarray, ul: float, ur: float) -> np.ndarray:
+        dx = np.empty(8)
+        dx[:4] = A_LAT @ x[:4] + B_LAT2 @ np.array([x[4], x[6]])
+        dx[4], dx[5] = x[5], w * w * (ul - x[4]) - 2 * z * w * x[5]
+        dx[6], dx[7] = x[7], w * w * (ur - x[6]) - 2 * z * w * x[7]
+        return dx
+
+    x0 = np.zeros(8)
+    x0[4] = x0[6] = trim
+    before = t[t <= t_switch]
+    after = t[t > t_switch]
+    out = [np.tile(x0, (len(before), 1))]
+    sol = scipy.integrate.solve_ivp(f, (t_switch, t[-1]), x0, t_eval=after, args=(dl, dr),
+                                    rtol=1e-10, atol=1e-12, method="DOP853")
+    out.append(sol.y.T)
+    return np.vstack(out)
+
+
+def test_open_loop_step_matches_continuous_model_and_steady_state() -> None:
+    p = _calm()
+    T = 1.0 / p.control_hz
+    trim = math.radians(p.elevator_trim_deg)
+    da = 1.0 * DEG  # virtual aileron +1 deg: right TE down, left TE up
+    k0, n = 10, int(100 * p.control_hz)  # 100 s = 12 spiral-mode time constants
+    xs, plant = _open_loop(p, n, k0, trim - da, trim + da)
+    assert plant.substepped == 0  # far from limits: exact path throughout
+    # transient (first 3 s): exact ZOH discretisation vs RK on the continuous model
+    m = int(3 * p.control_hz)
+    t = np.arange(m + 1) * T
+    ref = _continuous_reference(p, t, k0 * T + p.delay_s, trim - da, trim + da)
+    scale = np.abs(ref).max(axis=0)
+    assert np.all(np.abs(xs[: m + 1] - ref).max(axis=0) <= 1e-6 * scale + 1e-10)
+    # sign: positive delta_a (right elevon down) rolls left (B_lat[1] = -201)
+    assert xs[k0 + 20, 1] < -0.05
+    # steady state of (16): x = -A^-1 B_lat2 u (the model is stable)
+    x_ss = -np.linalg.solve(A_LAT, B_LAT2 @ np.array([trim - da, trim + da]))
+    np.testing.assert_allclose(xs[-1, :4], x_ss, rtol=1e-4, atol=1e-8)
+    assert x_ss[3] < 0  # settles in a left bank
+
+
+def test_delay_is_005s_between_command_and_actuator() -> None:
+    p = _calm()
+    T = 1.0 / p.control_hz
+    trim = math.radians(p.elevator_trim_deg)
+    k0 = 20
+    xs, _ = _open_loop(p, 40, k0, trim + 2 * DEG, trim)
+    t = np.arange(41) * T
+    moved = np.abs(xs[:, 4] - trim) > 1e-12
+    first = int(np.argmax(moved))
+    # input switches at k0 T + 0.05 s = tick k0 + 4.6 at 92 Hz: still at trim at tick k0 + 4
+    assert t[first - 1] <= k0 * T + p.delay_s < t[first]
+    assert not moved[: first].any()
+    assert xs[first - 1, 4] == trim
+    # the right elevon, not commanded, never moves
+    assert np.all(xs[:, 6] == trim)
+
+
+def test_actuator_step_response_is_the_second_order_servo() -> None:
+    p = _calm()
+    T = 1.0 / p.control_hz
+    trim = math.radians(p.elevator_trim_deg)
+    step = 5 * DEG
+    k0, n = 5, 40
+    xs, _ = _open_loop(p, n, k0, trim + step, trim)
+    t = np.arange(n + 1) * T - (k0 * T + p.delay_s)
+    w, z = p.actuator_omega, p.actuator_zeta
+    wd = w * math.sqrt(1 - z * z)
+    tt = np.clip(t, 0.0, None)
+    y = 1 - np.exp(-z * w * tt) * (np.cos(wd * tt) + z / math.sqrt(1 - z * z) * np.sin(wd * tt))
+    np.testing.assert_allclose((xs[:, 4] - trim) / step, y, atol=1e-9)
+    # bandwidth: ~63 % of the step within 1/(zeta w) + delay, 2.3 % overshoot for zeta = 0.77
+    overshoot = ((xs[:, 4] - trim) / step).max() - 1.0
+    assert 0.015 < overshoot < 0.03
+
+
+def test_rate_and_position_limits() -> None:
+    p = _calm()
+    T = 1.0 / p.control_hz
+    trim = math.radians(p.elevator_trim_deg)
+    hi = math.radians(p.elevon_max_deg)
+    xs, plant = _open_loop(p, 60, 5, hi, math.radians(p.elevon_min_deg))
+    assert plant.substepped > 0
+    rate = np.diff(xs[:, 4]) / T
+    lim = math.radians(p.elevon_rate_deg_s)
+    assert rate.max() <= lim * (1 + 1e-9)
+    assert rate.max() > 0.99 * lim  # a 21 deg step saturates the 338 deg/s rate limit
+    assert xs[:, 4].max() == pytest.approx(hi, abs=1e-12)  # overshoot clipped at +20 deg
+    assert xs[:, 6].min() >= math.radians(p.elevon_min_deg) - 1e-12
+    assert np.abs(xs[:, 5]).max() <= lim + 1e-12
+    # far from the limits, the sub-stepped path is the exact path
+    a, _ = _open_loop(p, 100, 5, trim - 1 * DEG, trim + 1 * DEG)
+    b, _ = _open_loop(p, 100, 5, trim - 1 * DEG, trim + 1 * DEG, force=True)
+    np.testing.assert_allclose(a, b, atol=1e-10)
+
+
+def test_dryden_filters_have_the_specified_variance() -> None:
+    v0, b = 15.4, 0.97
+    f, gw, c, qc, sc = dryden_lateral(v0, 60.0, "light", span=b)
+    assert sc["sigma_w"] == pytest.approx(0.1 * 15 * 0.514444)
+    # continuous stationary covariance: F P + P F^T + Gw Qc Gw^T = 0
+    pc = scipy.linalg.solve_continuous_lyapunov(f, -gw @ qc @ gw.T)
+    var = c @ pc @ c.T
+    assert var[0, 0] == pytest.approx(sc["sigma_v"] ** 2, rel=1e-9)
+    # rolling gust, from integrating its PSD (MIL-F-8785C):
+    # sigma_p^2 = sigma_w^2 0.8 (pi L_w / 4b)^(1/3) pi^2 / (8 b L_w)
+    lw = sc["L_w"]
+    var_p = sc["sigma_w"] ** 2 * 0.8 * (math.pi * lw / (4 * b)) ** (1 / 3) * math.pi**2 / (8 * b * lw)
+    assert var[1, 1] == pytest.approx(var_p, rel=1e-9)
+    # the exact discretisation keeps the same stationary covariance
+    phi, qd = van_loan(f, gw, qc, 1 / 92)
+    pd = scipy.linalg.solve_discrete_lyapunov(phi, qd)
+    np.testing.assert_allclose(c @ pd @ c.T, var, rtol=1e-6)
+    _, _, _, _, mod = dryden_lateral(v0, 60.0, "moderate", span=b)
+    assert mod["sigma_v"] == pytest.approx(2 * sc["sigma_v"])
+
+
+def test_gust_sequence_is_the_discrete_recursion_with_the_right_spread() -> None:
+    p = VireoFlight(turbulence="light")
+    g = dryden_gusts(p, 92 * 3600, np.random.default_rng(1))  # one hour at 92 Hz
+    f, gw, c, qc, sc = dryden_lateral(p.airspeed, p.height_agl, "light")
+    var = c @ scipy.linalg.solve_continuous_lyapunov(f, -gw @ qc @ gw.T) @ c.T
+    # over 30 seeds the 1 h sample std of v_g scatters by 3.4 %: margin 8 % (2.3 sigma)
+    assert g[:, 0].std() == pytest.approx(sc["sigma_v"], rel=0.08)
+    assert g[:, 1].std() == pytest.approx(math.sqrt(var[1, 1]), rel=0.03)
+    assert abs(g[:, 0].mean()) < 0.15 * sc["sigma_v"]
+    # the IIR form is the state recursion x+ = Phi x + w started at x = 0 (checked on a
+    # short run against a direct loop with the same draws, burn-in included)
+    T = 1.0 / p.control_hz
+    phi, qd = van_loan(f, gw, qc, T)
+    burn = int(math.ceil(10.0 * sc["L_v"] / p.airspeed / T))
+    w = np.random.default_rng(1).standard_normal((burn + 300, 3)) @ np.linalg.cholesky(qd).T
+    x = np.zeros(3)
+    direct = np.empty((burn + 300, 2))
+    for k in range(burn + 300):
+        direct[k] = c @ x
+        x = phi @ x + w[k]
+    np.testing.assert_allclose(g[:300], direct[burn:], rtol=1e-7, atol=1e-9)
+    # same generator, shorter run: same prefix (the draws do not depend on the duration)
+    np.testing.assert_array_equal(dryden_gusts(p, 500, np.random.default_rng(1)), g[:500])
+    assert not np.any(dryden_gusts(VireoFlight(turbulence="none"), 50, np.random.default_rng(7)))
+
+
+def test_controller_tracks_roll_command_in_calm_air() -> None:
+    # rectangular pattern, calm air, sensor noise on: wings level within 0.5 deg RMS
+    run = simulate_vireo(_calm(duration_s=120.0))
+    s = run.signals
+    err = np.degrees(s["roll_true"] - s["roll_cmd"])
+    level = s["phase"] == 0
+    assert level.sum() > 50 * 92
+    assert np.sqrt(np.mean(err[level] ** 2)) < 0.5
+    assert (s["phase"] == 1).sum() > 3 * 92  # it does turn
+    # 0 -> 30 deg roll step (commanded at 30 deg/s): overshoot < 6 deg, within 1 deg after
+    # 4 s and 0.5 deg after 6 s (slowest closed-loop pair about -0.8 +- 1.5j rad/s)
+    run = simulate_vireo(_calm(duration_s=20.0, roll_schedule=((5.0, 30.0),)))
+    phi = np.degrees(run["roll_true"])
+    e = phi - np.degrees(run["roll_cmd"])
+    assert 30.0 < phi.max() < 36.0
+    assert np.abs(e[run.t > 9.0]).max() < 1.0
+    assert np.abs(e[run.t > 11.0]).max() < 0.5
+
+
+def test_light_turbulence_keeps_wings_level_on_average() -> None:
+    run = simulate_vireo(VireoFlight(duration_s=120.0, seed=3, turbulence="light"))
+    level = run["phase"] == 0
+    assert level.sum() > 20 * 92
+    assert abs(np.degrees(run["roll_true"][level]).mean()) < 1.5
+    assert np.degrees(run["p_true"][level]).std() > 2.0  # the gusts do shake it
+
+
+def test_same_seed_same_draws_and_46hz_is_a_subsample() -> None:
+    a = simulate_vireo(VireoFlight(duration_s=20.0, seed=5))
+    b = simulate_vireo(VireoFlight(duration_s=20.0, seed=5, telemetry_hz=46.0))
+    c = simulate_vireo(VireoFlight(duration_s=20.0, seed=6))
+    assert len(b.t) == (len(a.t) + 1) // 2
+    for k in ("roll", "p", "r", "elevon_left_cmd", "v_gust"):
+        np.testing.assert_array_equal(b[k], a[k][::2])
+    assert not np.array_equal(a["p"], c["p"])
+    with pytest.raises(ValueError):
+        VireoFlight(telemetry_hz=50.0)
+
+
+def test_stuck_fault_phase_selection() -> None:
+    run = simulate_vireo(VireoFlight(duration_s=100.0, seed=2, faults=(
+        StuckElevon("right", -7.0, 40.0, "turn"), StuckElevon("left", 2.0, 10.0, "level"))))
+    assert {f.fault for f in run.faults} == {"right_elevon_stuck", "left_elevon_stuck"}
+    for f in run.faults:
+        j = int(round(f.t_start * 92))
+        want = 1 if f.fault.startswith("right") else 0
+        assert run["phase"][j] == want
+        assert f.t_start >= (40.0 if want == 1 else 10.0)
+        assert f.kind == "stuck" and f.units == "deg" and f.detect_within_s == 9.0
+        side = "right" if want else "left"
+        pos = run[f"elevon_{side}"]
+        after = run.t >= f.t_start + 0.3
+        np.testing.assert_allclose(np.degrees(pos[after]), f.magnitude, atol=1e-3)
+
+
+@pytest.fixture(scope="module")
+def right_m5_level(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    out = tmp_path_factory.mktemp("vireo") / "vireo_right_stuck_m5_level.tlog"
+    return simulate("vireo_right_stuck_m5_level", out)
+
+
+def test_scenarios_registered_and_deterministic(right_m5_level: tuple[Path, Path], tmp_path: Path) -> None:
+    names = {n for n in load_scenarios() if n.startswith("vireo")}
+    assert names == set(VIREO_SCENARIOS)
+    log, truth = right_m5_level
+    log2, truth2 = simulate("vireo_right_stuck_m5_level", tmp_path / "again.tlog")
+    assert log.read_bytes() == log2.read_bytes()
+    assert truth.read_text() == truth2.read_text()
+
+
+def test_log_size_within_budget(right_m5_level: tuple[Path, Path]) -> None:
+    log, _ = right_m5_level
+    per_s = log.stat().st_size / VIREO_SCENARIOS["vireo_right_stuck_m5_level"][1]
+    assert 6_000 < per_s < 10_000  # ATTITUDE + SERVO_OUTPUT_RAW at 92 Hz is ~8 kB/s
+    assert max(d for _, d, _ in VIREO_SCENARIOS.values()) * per_s <= 2_000_000
+
+
+def _decode(log: Path) -> dict[str, list]:
+    m = mavutil.mavlink_connection(str(log), dialect="ardupilotmega")
+    out: dict[str, list] = {"servo": [], "att": [], "first": None}
+    order: list[tuple[str, int]] = []
+    while True:
+        msg = m.recv_match(blocking=False)
+        if msg is None:
+            break
+        ts = getattr(msg, "_timestamp", 0.0)
+        if out["first"] is None:
+            out["first"] = ts
+        typ = msg.get_type()
+        if typ == "SERVO_OUTPUT_RAW":
+            out["servo"].append((ts, msg.time_usec / 1e6, getattr(msg, f"servo{PWM_CHANNEL_LEFT}_raw"),
+                                 getattr(msg, f"servo{PWM_CHANNEL_RIGHT}_raw")))
+            order.append(("S", msg.time_usec / 1000))
+        elif typ == "ATTITUDE":
+            out["att"].append((ts, msg.time_boot_ms / 1e3, msg.roll, msg.rollspeed))
+            order.append(("A", msg.time_boot_ms))
+    out["order"] = order
+    return out
+
+
+def test_stuck_elevon_visible_in_decoded_log(right_m5_level: tuple[Path, Path]) -> None:
+    log, truth = right_m5_level
+    fault = json.loads(truth.read_text())["faults"][0]
+    assert fault["fault"] == "right_elevon_stuck" and fault["magnitude"] == -5.0
+    assert fault["sensor"] == "elevon_right" and fault["pipeline"] == "elevons"
+    d = _decode(log)
+    assert d["first"] == pytest.approx(T0_UNIX)
+    # SERVO_OUTPUT_RAW precedes ATTITUDE in every tick, with the same boot time
+    order = d["order"]
+    assert len(order) % 2 == 0
+    for (a, ta), (b, tb) in zip(order[::2], order[1::2], strict=True):
+        assert (a, b) == ("S", "A") and abs(ta - tb) <= 0.5
+    sv = np.array(d["servo"], float)
+    t = sv[:, 0] - d["first"]
+    left = PWM_SIGN * (sv[:, 2] - PWM_TRIM_US) / PWM_US_PER_DEG
+    right = PWM_SIGN * (sv[:, 3] - PWM_TRIM_US) / PWM_US_PER_DEG
+    t0 = fault["t_start"]
+    before = (t > t0 - 3) & (t < t0)  # the fault phase is "level": >= 3 s after a turn
+    after = t > t0 + 10
+    # level flight before: both elevons near the -1 deg trim
+    assert abs(left[before].mean() + 1.0) < 1.0 and abs(right[before].mean() + 1.0) < 1.0
+    # after: the roll loop drives the healthy left elevon to the stuck right position
+    # (delta_a = (delta_r - delta_l)/2 ~ 0 holds the wings level), while the command
+    # to the stuck right elevon goes the other way
+    assert abs(left[after].mean() - fault["magnitude"]) < 1.0
+    assert right[after].mean() > left[after].mean() + 4.0
+    # the roll upset at the fault: right elevon trailing edge up (-1 -> -5 deg) rolls right
+    att = np.array(d["att"], float)
+    ta = att[:, 0] - d["first"]
+    win = (ta > t0 + 0.1) & (ta < t0 + 0.4)
+    pre = (ta > t0 - 3) & (ta < t0)
+    assert att[win, 3].mean() - att[pre, 3].mean() > math.radians(15.0)
