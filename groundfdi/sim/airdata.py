@@ -23,15 +23,15 @@ integrates them (RK4 on the 100 Hz grid) together with the Euler-angle
 kinematics (15)-(17), and then *solves* (12)-(14) for the specific force. Those
 three equations are linear in A. Writing a = A + g_b with the gravity vector in
 body axes g_b = g [-sin(theta), sin(phi) cos(theta), cos(phi) cos(theta)],
-(12)-(14) (with the erratum of DESIGN.md for (13)) read
+(12)-(14) (with the erratum of DESIGN.md for (13)) read d = M a with::
 
-    Vdot                                             = e_V . a
-    V cos(beta) (alphadot - q + (p cos a + r sin a) tan b) = e_a . a
-    V (betadot - p sin(alpha) + r cos(alpha))          = e_b . a
+    d_V = Vdot                                                   = e_V . a   (12)
+    d_a = V cos(beta) (alphadot - q + (p ca + r sa) tan(beta))   = e_a . a   (13)
+    d_b = V (betadot - p sa + r ca)                              = e_b . a   (14)
 
-with e_V = [ca cb, sb, sa cb], e_a = [-sa, 0, ca], e_b = [-ca sb, cb, -sa sb]
-the rows of the body-to-wind rotation, which is orthonormal, so a = M^T d and
-A = M^T d - g_b (``specific_force``). The IMU inputs therefore make the model
+(ca = cos(alpha), sb = sin(beta), ...) and the rows e_V = [ca cb, sb, sa cb],
+e_a = [-sa, 0, ca], e_b = [-ca sb, cb, -sa sb] of M, the body-to-wind rotation.
+M is orthonormal, so a = M^T d and A = M^T d - g_b (``specific_force``). The IMU inputs therefore make the model
 (12)-(17) exact at every instant: integrating it from the noise-free IMU inputs
 reproduces the true state up to the integrator's error (tested).
 
