@@ -51,6 +51,7 @@ SERIES_SUFFIX = ("V", "alpha", "beta")
 LABEL = ("AIRSPEED", "AOA", "SSA")
 OUTPUTS = ("airspeed", "aoa", "ssa", "roll", "pitch", "yaw")
 IMU = ("ax", "ay", "az", "gyro_x", "gyro_y", "gyro_z")
+START_GRACE_S = 5.0  # s, a required signal never heard is not "stale" this long after the start
 
 
 def _three(name: str, v: list[float]) -> None:
@@ -225,6 +226,8 @@ class AirdataPipeline(Pipeline):
         self._tracks = [_SensorTrack(i, params) for i in range(P_FAULTS)]
         self._T = tuple(params.threshold)
         self.restarts = 0
+        self._t_first = math.nan
+        self._ran = False
         self.series = {"mode": float(MODE_INIT)}
 
     @property
@@ -240,10 +243,16 @@ class AirdataPipeline(Pipeline):
 
     # ------------------------------------------------------------------------------------
     def _stale_reason(self, t: float, sig: SignalState) -> str:
+        """Why the inputs are stale ("" if fresh). A signal never heard counts only once the
+        pipeline has run or ``START_GRACE_S`` after its first call (a link coming up)."""
         lim = self.params.stale_after_s
+        if self._t_first != self._t_first:
+            self._t_first = t
         for n in self.required:
             age = sig.age(n, t)
             if age > lim:
+                if age == math.inf and not self._ran and t - self._t_first < START_GRACE_S:
+                    return "waiting"
                 return f"no {n} for {age:.1f} s" if age < math.inf else f"no {n} yet"
         return ""
 
@@ -261,6 +270,8 @@ class AirdataPipeline(Pipeline):
         if self._pend is not None and t <= self._pend[0]:
             return []  # duplicate or out-of-order IMU sample
         reason = self._stale_reason(t, sig)
+        if reason == "waiting":
+            return []
         if reason:
             if not self.stale:
                 self._restart()
@@ -301,6 +312,7 @@ class AirdataPipeline(Pipeline):
             self._t_epoch = te
             return []
         f = self.filter
+        self._ran = True
         dt = te - self._t_epoch
         self._t_epoch = te
         r = f.step(u, y, dt, avail)
