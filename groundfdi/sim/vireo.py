@@ -578,10 +578,11 @@ def simulate_vireo(p: VireoFlight) -> VireoRun:
 def fly(p: VireoFlight, emitter: MavEmitter, t0_unix: float = T0_UNIX) -> VireoRun:
     """Simulate ``p`` and emit its telemetry through ``emitter`` (record time t0_unix + t).
 
-    Per telemetry tick: SERVO_OUTPUT_RAW (elevon commands, PWM map: channel 1 left, channel
-    2 right, 1500 us trim, 10 us/deg, sign +1 - the vireo profile's map) then ATTITUDE, both
-    with the same boot time; NAV_CONTROLLER_OUTPUT.nav_roll at ``nav_hz``, VFR_HUD (IAS) at
-    ``hud_hz``, GPS_RAW_INT and GLOBAL_POSITION_INT at ``gps_hz``, HEARTBEAT at 1 Hz.
+    Per telemetry tick, in this order: HEARTBEAT (1 Hz), GPS_RAW_INT and GLOBAL_POSITION_INT
+    (``gps_hz``; first, so the log opens with a boot-timed message before the untimed
+    SERVO_OUTPUT_RAW), SERVO_OUTPUT_RAW (elevon commands, PWM map: channel 1 left, channel 2
+    right, 1500 us trim, 10 us/deg, sign +1 - the vireo profile's map) then ATTITUDE with
+    the same boot time, NAV_CONTROLLER_OUTPUT.nav_roll (``nav_hz``), VFR_HUD (IAS, ``hud_hz``).
     """
     run = simulate_vireo(p)
     s = run.signals
@@ -603,6 +604,19 @@ def fly(p: VireoFlight, emitter: MavEmitter, t0_unix: float = T0_UNIX) -> VireoR
         if hb != last["hb"]:
             last["hb"] = hb
             emitter.heartbeat(tu)
+        yt = float(s["yaw_true"][j])
+        vv = float(s["v"][j])
+        vn = p.airspeed * math.cos(yt) - vv * math.sin(yt)
+        ve = p.airspeed * math.sin(yt) + vv * math.cos(yt)
+        gs = math.hypot(vn, ve)
+        crs = math.atan2(ve, vn)
+        k = int(math.floor(t * p.gps_hz + 1e-9))
+        if k != last["gps"]:
+            last["gps"] = k
+            lat = p.lat0 + float(s["north"][j]) * lat_m
+            lon = p.lon0 + float(s["east"][j]) * lon_m
+            emitter.gps_raw_int(tu, boot, lat, lon, p.alt_amsl, gs, crs)
+            emitter.global_position_int(tu, boot, lat, lon, p.alt_amsl, rel_alt, vn, ve, 0.0, float(yaw[j]))
         emitter.servo_output_raw(tu, boot, {
             PWM_CHANNEL_LEFT: servo_pwm(float(el[j]), PWM_TRIM_US, PWM_US_PER_DEG, PWM_SIGN),
             PWM_CHANNEL_RIGHT: servo_pwm(float(er[j]), PWM_TRIM_US, PWM_US_PER_DEG, PWM_SIGN)})
@@ -612,23 +626,10 @@ def fly(p: VireoFlight, emitter: MavEmitter, t0_unix: float = T0_UNIX) -> VireoR
         if k != last["nav"]:
             last["nav"] = k
             emitter.nav_controller_output(tu, float(rc[j]), THETA0, float(s["nav_bearing"][j]))
-        yt = float(s["yaw_true"][j])
-        vv = float(s["v"][j])
-        vn = p.airspeed * math.cos(yt) - vv * math.sin(yt)
-        ve = p.airspeed * math.sin(yt) + vv * math.cos(yt)
-        gs = math.hypot(vn, ve)
-        crs = math.atan2(ve, vn)
         k = int(math.floor(t * p.hud_hz + 1e-9))
         if k != last["hud"]:
             last["hud"] = k
             emitter.vfr_hud(tu, float(s["airspeed"][j]) * ias_k, gs, float(yaw[j]), 0.45, p.alt_amsl, 0.0)
-        k = int(math.floor(t * p.gps_hz + 1e-9))
-        if k != last["gps"]:
-            last["gps"] = k
-            lat = p.lat0 + float(s["north"][j]) * lat_m
-            lon = p.lon0 + float(s["east"][j]) * lon_m
-            emitter.gps_raw_int(tu, boot, lat, lon, p.alt_amsl, gs, crs)
-            emitter.global_position_int(tu, boot, lat, lon, p.alt_amsl, rel_alt, vn, ve, 0.0, float(yaw[j]))
     return run
 
 
