@@ -100,6 +100,7 @@ class Monitor:
         self.stats = MonitorStats()
         self.lost: set[int] = set()
         self.aircraft_links: dict[int, list[Link]] = {}
+        self.created: dict[int, float] = {}  # sysid -> when first heard (a HEARTBEAT is not handled)
         self.warnings: list[str] = []
         self._queues: dict[int, asyncio.Queue[tuple[Any, float, float]]] = {}
         self._tasks: list[asyncio.Task[Any]] = []
@@ -189,6 +190,7 @@ class Monitor:
             lst.append(link)
 
     def _on_new(self, ac: Aircraft) -> None:
+        self.created[ac.sysid] = self.clock()
         for w in self.router.warnings[len(self.warnings):]:
             self.warnings.append(w)
             self._print_warning(w)
@@ -246,10 +248,12 @@ class Monitor:
         t_rel = now - self.t0
         for ac in list(self.router.aircraft.values()):
             heard = ac.link.last_heard
+            if heard != heard:
+                heard = self.created.get(ac.sysid, now)
             q = self._queues.get(ac.sysid)
             if q is not None and q.qsize():
                 continue  # messages waiting: not silent, the worker is behind
-            silent = now - heard if heard == heard else math.inf
+            silent = now - heard
             if silent > self.config.link_lost_s and ac.sysid not in self.lost:
                 self.lost.add(ac.sysid)
                 self.emit([Event(t_rel, ac.t, ac.sysid, LINK_PIPELINE, "link_lost", "telemetry",

@@ -1,0 +1,448 @@
+"""The operator's dashboard (rich): aircraft, link health, signals, tests, alarms.
+
+``Dashboard(monitor)`` is a rich renderable that reads the monitor's state
+when it is rendered; ``run_dashboard`` shows it in a full-screen ``Live``
+refreshed from the asyncio loop itself (``auto_refresh=False``: no second
+thread ever reads state the loop is changing) and reads single keys:
+
+- ``a``: acknowledge every listed alarm (silences the bell; logged);
+- ``1``-``9``: acknowledge that alarm of the list;
+- ``q``: quit (as Ctrl-C).
+
+Two layouts from the terminal size: *compact* (below 120x40, readable at
+80x24): one row per aircraft and the alarm list cut to the rows left;
+*detailed*: a panel per aircraft (link rates per message, signals, every test
+statistic against its threshold, estimator state) beside the alarm list and
+the recent events. Either way an unacknowledged active alarm puts a red
+banner on top and rings the terminal bell every few seconds until
+acknowledged; a cleared but unacknowledged alarm stays listed.
+
+What is shown of a pipeline comes from its ``series`` and ``thresholds``
+(``docs/monitor.md`` lists the names the dashboard knows: ``r1``/``u_hat``/
+``v_w``/``psi_w``/``adapting`` of ``airspeed``, ``V``/``mode`` of
+``airdata``); a pipeline it does not know still shows its statistics against
+their thresholds.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import math
+import sys
+import time
+from typing import Any
+
+from rich.console import Console, ConsoleOptions, Group, RenderResult
+from rich.panel import Panel
+from rich.table import Table
+from rich.text import Text
+
+from ..atmosphere import RHO0
+from .board import AlarmEntry
+
+BELL_EVERY_S = 3.0
+REFRESH_S = 0.25
+STYLE_ALARM = "bold white on red"
+STYLE_CLEARED = "bold black on yellow"
+STYLE_LOST = "bold white on red"
+
+
+# ---------------------------------------------------------------------- formatting
+def _f(v: Any, fmt: str = ".1f") -> str:
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "-"
+    return format(v, fmt)
+
+
+def _num(v: float) -> str:
+    """Compact number for statistics: 0.106 -> 0.11, 159.12 -> 159, 1.2e-5 -> 1.2e-05."""
+    if not math.isfinite(v):
+        return "-"
+    a = abs(v)
+    if a == 0:
+        return "0"
+    if a >= 100:
+        return f"{v:.0f}"
+    if a >= 1:
+        return f"{v:.1f}"
+    if a >= 0.01:
+        return f"{v:.2f}"
+    return f"{v:.1e}"
+
+
+def _clock(unix: float) -> str:
+    return time.strftime("%H:%M:%S", time.localtime(unix)) if math.isfinite(unix) else "--:--:--"
+
+
+def _estimate(est: dict[str, Any]) -> str:
+    parts = []
+    for k, v in est.items():
+        if isinstance(v, float):
+            parts.append(f"{k}={_num(v)}")
+        elif isinstance(v, (list, tuple)):
+            parts.append(f"{k}={'+'.join(str(x) for x in v)}")
+        else:
+            parts.append(f"{k}={v}")
+    return " ".join(parts)
+
+
+def _stat_label(name: str) -> str:
+    return name.removeprefix("glrt_").upper() if name.startswith("glrt_") else name
+
+
+# ---------------------------------------------------------------------- per-aircraft view
+class AircraftView:
+    """What the dashboard shows of one aircraft, read from its state at render time."""
+
+    def __init__(self, mon: Any, ac: Any, now: float) -> None:
+        self.ac = ac
+        self.sysid = ac.sysid
+        entry = mon.config.aircraft.get(str(ac.sysid))
+        self.name = entry.name if entry and entry.name else ""
+        self.airframe = ac.profile.name + ("" if ac.profile_configured else " (default)")
+        heard = ac.link.last_heard
+        self.silent = now - heard if heard == heard else math.inf
+        self.lost = ac.sysid in mon.lost or self.silent > mon.config.link_lost_s
+        self.rate = sum(ac.link.rates().values()) if not self.lost else 0.0
+        self.alarms = mon.board.active_for(ac.sysid)
+        sig = ac.sig
+        self.v = sig.value
+        self.t = ac.t
+        ias = ac.profile.telemetry.airspeed_kind == "IAS"
+        rho = self.v.get("rho")
+        self.tas_factor = math.sqrt(RHO0 / rho) if ias and rho else 1.0
+
+    def link_text(self) -> Text:
+        if self.lost:
+            s = "LINK LOST" + (f" {self.silent:.0f}s" if math.isfinite(self.silent) else "")
+            return Text(s, style=STYLE_LOST)
+        return Text(f"OK {self.rate:.0f} msg/s", style="green")
+
+    def status_text(self) -> Text:
+        if self.lost:
+            return Text("no data: no diagnosis", style="yellow")
+        if any(not a.acknowledged for a in self.alarms):
+            return Text("ALARM", style=STYLE_ALARM + " blink")
+        if self.alarms:
+            return Text("ALARM (ack)", style="bold red")
+        stale = [p.name for p in self.ac.pipelines if p.stale]
+        if stale:
+            return Text(f"stale: {','.join(stale)}", style="yellow")
+        return Text("normal", style="green")
+
+    def signals(self) -> list[tuple[str, str]]:
+        """(label, value) of the key signals: measured airspeed beside the estimates."""
+        v = self.v
+        out = [("airspeed", _f(v.get("airspeed")) + " m/s")]
+        for p in self.ac.pipelines:
+            s = p.series
+            if p.name == "airspeed":
+                meas = v.get("airspeed")
+                r1 = s.get("r1", math.nan)
+                if meas is not None and math.isfinite(r1):
+                    out.append(("GPS+wind", _f(meas * self.tas_factor - r1) + " TAS"))
+                out.append(("thrust obs", _f(s.get("u_hat")) + " TAS"))
+                vw, psi = s.get("v_w", math.nan), s.get("psi_w", math.nan)
+                if math.isfinite(vw) and math.isfinite(psi):
+                    out.append(("wind est", f"{vw:.1f} m/s from {math.degrees(psi + math.pi) % 360:03.0f}"))
+            elif p.name == "airdata":
+                out.append(("UKF V", _f(s.get("V")) + " m/s"))
+                if "alpha" in s:
+                    a, b = math.degrees(s["alpha"]), math.degrees(s.get("beta", math.nan))
+                    out.append(("UKF a/b", f"{_f(a)}/{_f(b)} deg"))
+        if "wind_speed" in v and not any(k == "wind est" for k, _ in out):
+            d = v.get("wind_dir_to", math.nan)
+            out.append(("wind (AP)", f"{v['wind_speed']:.1f} m/s from {math.degrees(d + math.pi) % 360:03.0f}"))
+        if "groundspeed" in v:
+            out.append(("groundspd", _f(v["groundspeed"]) + " m/s"))
+        if "alt" in v:
+            out.append(("alt", _f(v["alt"], ".0f") + " m"))
+        return out
+
+    def tests(self) -> list[tuple[str, list[Text]]]:
+        """Per pipeline: its statistics against their thresholds and its estimator state."""
+        rows = []
+        for p in self.ac.pipelines:
+            s = p.series
+            parts: list[Text] = []
+            for stat, thr in getattr(p, "thresholds", {}).items():
+                x, g = s.get(stat, math.nan), s.get(thr, math.nan)
+                over = math.isfinite(x) and math.isfinite(g) and x > g
+                parts.append(Text(f"{_stat_label(stat)} {_num(x)}/{_num(g)}",
+                                  style="bold red" if over else ""))
+            state = _estimator_state(p)
+            if state:
+                parts.append(Text(state, style="yellow" if state.startswith("FROZEN") else "cyan"))
+            if p.stale:
+                parts.append(Text(f"stale ({p.stale_reason})" if p.stale_reason else "stale", style="yellow"))
+            if not parts:
+                parts.append(Text("ok", style="green"))
+            rows.append((p.name, parts))
+        return rows
+
+    def rates(self) -> str:
+        r = self.ac.link.rates()
+        top = sorted(r.items(), key=lambda kv: -kv[1])
+        return " ".join(f"{k} {v:.0f}" for k, v in top)
+
+
+def _estimator_state(p: Any) -> str:
+    s = p.series
+    if p.name == "airspeed" and "adapting" in s:
+        a = s.get("adapting", math.nan)
+        if not math.isfinite(a):
+            return ""
+        return "adapting" if a >= 0.5 else "FROZEN (adaptation halted)"
+    if "mode" in s and p.name == "airdata":
+        try:
+            from ..methods.ats_ukf import MODE_NAMES
+
+            return str(MODE_NAMES.get(int(s["mode"]), s["mode"]))
+        except (ImportError, ValueError):
+            return ""
+    if "adapting" in s:
+        return "adapting" if s["adapting"] >= 0.5 else "FROZEN"
+    return ""
+
+
+# ---------------------------------------------------------------------- the renderable
+class Dashboard:
+    """Renders the monitor's state at the console's size (see the module docstring)."""
+
+    def __init__(self, mon: Any) -> None:
+        self.mon = mon
+
+    def __rich_console__(self, console: Console, options: ConsoleOptions) -> RenderResult:
+        width = options.max_width
+        height = options.height or console.size.height
+        mon = self.mon
+        now = mon.clock()
+        views = [AircraftView(mon, mon.router.aircraft[s], now) for s in sorted(mon.router.aircraft)]
+        detailed = width >= 120 and height >= 40
+        top: list[Any] = [self._header(now, width), self._banner()]
+        if mon.warnings:
+            top.append(Text(f"warning: {mon.warnings[-1]}", style="yellow", no_wrap=True, overflow="ellipsis"))
+        if detailed:
+            body = self._aircraft_panels(views, width)
+        else:
+            body = self._aircraft_table(views)
+        footer = Text("[a] acknowledge all  [1-9] acknowledge one  [q] quit", style="dim", no_wrap=True,
+                      overflow="ellipsis")
+        opts = options.update(width=width, height=None)
+        used = sum(len(console.render_lines(r, opts, pad=False)) for r in top + [body, footer])
+        left = max(3, height - used)
+        if detailed:
+            alarms = self._alarm_table(left // 2 + 2 if mon.board.recent else left, width)
+            a_lines = len(console.render_lines(alarms, opts, pad=False))
+            events = self._events_table(left - a_lines)
+            out: list[Any] = [*top, body, alarms]
+            if events is not None:
+                out.append(events)
+            out.append(footer)
+        else:
+            out = [*top, body, self._alarm_table(left, width), footer]
+        yield Group(*out)
+
+    # ------------------------------------------------------------------ parts
+    def _header(self, now: float, width: int) -> Text:
+        mon = self.mon
+        up = now - mon.t0
+        msgs = sum(lk.counters.messages for lk in mon.links)
+        dropped = sum(lk.counters.dropped for lk in mon.links)
+        t = Text(no_wrap=True, overflow="ellipsis")
+        t.append(" groundfdi ", style="bold white on blue")
+        t.append(f" {_clock(now)}  up {int(up // 3600)}:{int(up % 3600 // 60):02d}:{int(up % 60):02d}  "
+                 f"{len(mon.router.aircraft)} aircraft  {msgs} msgs")
+        if dropped:
+            t.append(f"  dropped {dropped}", style="yellow")
+        if width >= 120:
+            t.append("  links: " + ", ".join(lk.describe() for lk in mon.links), style="dim")
+        return t
+
+    def _banner(self) -> Any:
+        board = self.mon.board
+        vis = board.visible()
+        unack_active = [e for e in vis if e.active and not e.acknowledged]
+        if unack_active:
+            e = unack_active[0]
+            more = f"  (+{len(unack_active) - 1} more)" if len(unack_active) > 1 else ""
+            return Text(f" ALARM  {e.text}{more}  - press a to acknowledge ", style=STYLE_ALARM + " blink",
+                        no_wrap=True, overflow="ellipsis")
+        cleared = [e for e in vis if not e.active and not e.acknowledged]
+        if cleared:
+            return Text(f" CLEARED, NOT ACKNOWLEDGED  {cleared[0].text} ", style=STYLE_CLEARED, no_wrap=True,
+                        overflow="ellipsis")
+        active = [e for e in vis if e.active]
+        if active:
+            return Text(f" {len(active)} active alarm(s), acknowledged ", style="bold red", no_wrap=True)
+        lost = [s for s in sorted(self.mon.lost)]
+        if lost:
+            return Text(" LINK LOST: " + " ".join(f"sys{s}" for s in lost) + " ", style=STYLE_LOST, no_wrap=True)
+        if not self.mon.router.aircraft:
+            return Text(" waiting for telemetry ... ", style="bold black on cyan", no_wrap=True)
+        return Text(" no active alarms ", style="bold black on green", no_wrap=True)
+
+    def _aircraft_table(self, views: list[AircraftView]) -> Table:
+        tb = Table(expand=True, padding=(0, 1), show_edge=False, box=None, header_style="bold")
+        tb.add_column("aircraft", ratio=2, no_wrap=True, overflow="ellipsis")
+        tb.add_column("link", ratio=2, no_wrap=True)
+        tb.add_column("signals", ratio=3)
+        tb.add_column("tests", ratio=4)
+        for v in views:
+            head = Text(f"sys{v.sysid} ", style="bold")
+            head.append(v.airframe)
+            head.append("\n")
+            head.append_text(v.status_text())
+            link = v.link_text()
+            if not v.lost:
+                link.append(f"\n{v.silent:.1f}s ago", style="dim")
+            sig = Text("\n".join(f"{k} {val}" for k, val in v.signals()[:3]))
+            tests = Text()
+            for name, parts in v.tests():
+                if name == "health" and len(parts) == 1 and parts[0].plain == "ok":
+                    continue
+                if tests.plain:
+                    tests.append("\n")
+                tests.append(f"{name}: ", style="bold")
+                for j, p in enumerate(parts):
+                    if j:
+                        tests.append(" ")
+                    tests.append_text(p)
+            tb.add_row(head, link, sig, tests)
+        if not views:
+            tb.add_row(Text("-"), Text("-"), Text("no aircraft heard yet"), Text(""))
+        return tb
+
+    def _aircraft_panels(self, views: list[AircraftView], width: int) -> Any:
+        if not views:
+            return Panel(Text("no aircraft heard yet"), title="aircraft")
+        per_row = max(1, min(len(views), width // 66))
+        grid = Table.grid(expand=True, padding=(0, 1))
+        for _ in range(per_row):
+            grid.add_column(ratio=1)
+        cells = [self._panel(v) for v in views]
+        for i in range(0, len(cells), per_row):
+            row = cells[i:i + per_row]
+            row += [Text("")] * (per_row - len(row))
+            grid.add_row(*row)
+        return grid
+
+    def _panel(self, v: AircraftView) -> Panel:
+        tb = Table.grid(padding=(0, 1))
+        tb.add_column(style="dim", no_wrap=True)
+        tb.add_column()
+        link = v.link_text()
+        if not v.lost:
+            link.append(f"  heard {v.silent:.1f}s ago", style="dim")
+        tb.add_row("link", link)
+        c = v.ac.link
+        tb.add_row("", Text(v.rates(), style="dim", overflow="fold"))
+        tb.add_row("", Text(f"dup {c.duplicates} ooo {c.out_of_order} reboots {c.reboots} "
+                            f"rejected {sum(v.ac.sig.rejected.values())}", style="dim"))
+        tb.add_row("status", v.status_text())
+        for k, val in v.signals():
+            tb.add_row(k, val)
+        for name, parts in v.tests():
+            t = Text()
+            for j, p in enumerate(parts):
+                if j:
+                    t.append("  ")
+                t.append_text(p)
+            tb.add_row(name, t)
+        title = f"sys{v.sysid} {v.airframe}" + (f" - {v.name}" if v.name else "")
+        style = "red" if v.alarms else ("yellow" if v.lost else "blue")
+        return Panel(tb, title=title, title_align="left", border_style=style)
+
+    def _alarm_table(self, rows: int, width: int) -> Table:
+        board = self.mon.board
+        vis = board.visible()
+        wide = width >= 100
+        tb = Table(expand=True, padding=(0, 1), box=None, header_style="bold", show_edge=False)
+        tb.add_column("#", width=2, no_wrap=True)
+        tb.add_column("time", width=8, no_wrap=True)
+        tb.add_column("alarm", ratio=4, min_width=30, no_wrap=True, overflow="ellipsis")
+        if wide:
+            tb.add_column("estimate", ratio=3, no_wrap=True, overflow="ellipsis")
+        tb.add_column("state", width=13, no_wrap=True)
+        room = max(1, rows - 1)
+        shown = vis[:room] if len(vis) <= room else vis[:room - 1]
+        blank = [""] * (5 if wide else 4)
+        for i, e in enumerate(shown, 1):
+            cells = [str(i), _clock(e.raised_unix), e.text] + ([_estimate(e.estimate)] if wide else [])
+            tb.add_row(*cells, e.status, style=_alarm_style(e))
+        if len(vis) > len(shown):
+            tb.add_row("", "", Text(f"... {len(vis) - len(shown)} more", style="dim"), *blank[3:])
+        if not vis:
+            tb.add_row("", "", Text("no alarms", style="green"), *blank[3:])
+        return tb
+
+    def _events_table(self, rows: int) -> Table | None:
+        recent = list(self.mon.board.recent)
+        if rows < 3 or not recent:
+            return None
+        tb = Table(expand=True, padding=(0, 1), box=None, title="recent events", title_justify="left",
+                   title_style="bold", show_header=False, show_edge=False)
+        tb.add_column(width=8, no_wrap=True)
+        tb.add_column(ratio=1, no_wrap=True, overflow="ellipsis")
+        for unix, ev in recent[-(rows - 1):][::-1]:
+            st = {"critical": "red", "warning": "yellow"}.get(ev.severity, "dim") if ev.state == "raised" else "green"
+            tb.add_row(_clock(unix), Text(f"sys{ev.sysid} {ev.pipeline}/{ev.fault} {ev.state}: {ev.message}",
+                                          style=st))
+        return tb
+
+
+def _alarm_style(e: AlarmEntry) -> str:
+    if e.active and not e.acknowledged:
+        return STYLE_ALARM if e.severity == "critical" else STYLE_CLEARED
+    if e.active:
+        return "bold red" if e.severity == "critical" else "yellow"
+    return "yellow" if not e.acknowledged else "dim"
+
+
+# ---------------------------------------------------------------------- the live loop
+def handle_key(mon: Any, key: str, stop: asyncio.Event) -> None:
+    if key in ("a", "A"):
+        mon.acknowledge(None)
+    elif key.isdigit() and key != "0":
+        mon.acknowledge(int(key))
+    elif key in ("q", "Q"):
+        stop.set()
+
+
+async def run_dashboard(mon: Any, stop: asyncio.Event, duration: float | None = None,
+                        console: Console | None = None) -> None:
+    """Full-screen dashboard until ``stop`` (or ``duration``); keys as in the module docstring."""
+    from rich.live import Live
+
+    from .cli import cbreak_stdin
+
+    console = console or Console()
+    loop = asyncio.get_running_loop()
+    end = None if duration is None else loop.time() + duration
+    dash = Dashboard(mon)
+    last_bell = -math.inf
+    with cbreak_stdin() as tty, Live(dash, console=console, auto_refresh=False, screen=True,
+                                      redirect_stdout=True, redirect_stderr=True) as live:
+        if tty:
+            fd = sys.stdin.fileno()
+
+            def on_key() -> None:
+                with contextlib.suppress(OSError):
+                    data = sys.stdin.read(1)
+                    if data:
+                        handle_key(mon, data, stop)
+                        live.update(dash, refresh=True)
+
+            loop.add_reader(fd, on_key)
+        try:
+            while not stop.is_set() and (end is None or loop.time() < end):
+                live.update(dash, refresh=True)
+                if mon.board.ringing and loop.time() - last_bell >= BELL_EVERY_S:
+                    console.bell()
+                    last_bell = loop.time()
+                with contextlib.suppress(TimeoutError):
+                    await asyncio.wait_for(stop.wait(), REFRESH_S)
+        finally:
+            if tty:
+                loop.remove_reader(sys.stdin.fileno())

@@ -1,0 +1,149 @@
+"""The dashboard rendered by rich Console(record=True) at 80x24 and 200x60, and the
+operator's acknowledgement (bell, banner, JSONL record, cleared-unacknowledged listing)."""
+
+from __future__ import annotations
+
+import asyncio
+import re
+from io import StringIO
+from pathlib import Path
+
+import pytest
+from flightgen import Flight, write_flight
+from rich.console import Console
+
+from groundfdi.events import Event
+from groundfdi.monitor.board import AlarmBoard
+from groundfdi.monitor.cli import load_config
+from groundfdi.monitor.daemon import Monitor
+from groundfdi.monitor.dashboard import Dashboard, handle_key, run_dashboard
+from groundfdi.sinks import read_jsonl
+from groundfdi.telemetry.tlog import read_tlog
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+class FakeClock:
+    def __init__(self, t: float) -> None:
+        self.t = t
+
+    def __call__(self) -> float:
+        return self.t
+
+
+def fed_monitor(tmp_path: Path) -> tuple[Monitor, FakeClock]:
+    """Three aircraft; sys1's pitot freezes at 6 s; sys3 falls silent at 12 s (the flight
+    lasts 20 s). Messages go through ``dispatch`` with their record times as receive times."""
+    log = write_flight(tmp_path / "three.tlog", Flight(duration=20.0, freeze_airspeed_at=6.0, sysids=(1, 2, 3),
+                                                      gcs_statustext=False))
+    recs = list(read_tlog(log))
+    clock = FakeClock(recs[0][0])
+    mon = Monitor(load_config(str(ROOT / "configs" / "monitor.toml")), [], [], tmp_path / "a.jsonl",
+                  clock=clock, fsync=False)
+    mon.t0 = recs[0][0]
+    next_hk = mon.t0
+    for t, m in recs:
+        clock.t = t
+        if m.get_srcSystem() == 3 and t - mon.t0 > 12.0:
+            continue
+        mon.dispatch(None, None, m, t)
+        if t >= next_hk:
+            mon.housekeeping(t)
+            next_hk = t + 0.25
+    clock.t += 0.2
+    mon.housekeeping(clock.t)
+    return mon, clock
+
+
+@pytest.fixture
+def mon(tmp_path: Path) -> tuple[Monitor, FakeClock]:
+    return fed_monitor(tmp_path)
+
+
+def render(mon: Monitor, width: int, height: int) -> str:
+    con = Console(file=StringIO(), force_terminal=True, record=True, width=width, height=height)
+    con.print(Dashboard(mon))
+    return con.export_text()
+
+
+@pytest.mark.parametrize("size", [(80, 24), (200, 60)])
+def test_dashboard_shows_aircraft_link_state_and_alarm(mon: tuple[Monitor, FakeClock], size: tuple[int, int]) -> None:
+    m, _ = mon
+    assert 3 in m.lost and 1 not in m.lost  # sys3 silent for 8 s
+    text = render(m, *size)
+    lines = text.splitlines()
+    assert len(lines) <= size[1] and max(len(x) for x in lines) <= size[0]
+    for s in ("sys1 banshee", "sys2 citation", "sys3 vireo"):
+        assert s in text
+    assert "LINK LOST" in text
+    assert "ALARM  FDI AIRSPEED FAULT sys1 airspeed FROZEN" in text  # the banner
+    assert "FDI AIRSPEED FAULT sys1 airspeed FROZEN" in "\n".join(lines[3:])  # and the list
+    if size[0] >= 120:
+        # the detailed layout: the test statistics against thresholds and estimator state
+        assert re.search(r"R1 [-\d.e]+/[\d.]+ +R2 [-\d.e]+/[\d.]+", text)
+        assert "adapting" in text or "FROZEN" in text
+        assert "Banshee (engine, pitot)" in text and "HIGHRES_IMU" in text
+        assert "recent events" in text
+
+
+def test_dashboard_fits_many_alarms_at_80x24(mon: tuple[Monitor, FakeClock]) -> None:
+    m, clock = mon
+    for k in range(30):  # more alarms than rows: the list is cut, and says so
+        m.emit([Event(20.0, 120.0, 1, "airspeed", f"fault_{k}", "airspeed", "raised", "warning", "x")])
+    text = render(m, 80, 24)
+    assert len(text.splitlines()) <= 24 and "more" in text
+
+
+def test_acknowledge_silences_and_is_logged(mon: tuple[Monitor, FakeClock], tmp_path: Path) -> None:
+    m, clock = mon
+    assert m.board.ringing
+    clock.t += 1.0
+    stop = asyncio.Event()
+    handle_key(m, "a", stop)
+    assert not m.board.ringing and not stop.is_set()
+    acks = [r for r in read_jsonl(tmp_path / "a.jsonl") if r["state"] == "acknowledged"]
+    assert acks and all(r["unix"] == pytest.approx(clock.t, abs=1e-3) for r in acks)
+    assert any(r["fault"] == "airspeed_sensor" and r["sysid"] == 1 for r in acks)
+    # the alarm manager's state knows it was acknowledged too
+    st = m.router.aircraft[1].alarms["health"].states["airspeed_sensor/airspeed"]
+    assert st.raised and st.acknowledged
+    text = render(m, 80, 24)
+    assert "ALARM  FDI" not in text and "acknowledged" in text  # banner no longer shouts
+    assert "FDI AIRSPEED FAULT sys1 airspeed FROZEN" in text  # still listed while active
+    handle_key(m, "q", stop)
+    assert stop.is_set()
+
+
+def test_cleared_unacknowledged_stays_listed() -> None:
+    b = AlarmBoard()
+    raised = Event(10.0, 110.0, 1, "airspeed", "airspeed_sensor", "airspeed", "raised", "critical", "bias",
+                   {"magnitude": 6.8}, short="+6.8m/s R1+R2")
+    cleared = Event(20.0, 120.0, 1, "airspeed", "airspeed_sensor", "airspeed", "cleared", "critical", "ok")
+    b.apply(raised, 1000.0)
+    assert b.ringing and b.visible()[0].text == "FDI AIRSPEED FAULT sys1 +6.8m/s R1+R2"
+    b.apply(cleared, 1010.0)
+    assert not b.ringing  # nothing active: no bell
+    [e] = b.visible()
+    assert e.status == "CLEARED unack" and e.estimate == {"magnitude": 6.8}
+    b.apply(raised, 1020.0)  # back before anybody looked: active and unacknowledged again
+    assert b.visible()[0].status == "ACTIVE" and b.visible()[0].times_raised == 2
+    b.apply(cleared, 1030.0)
+    assert [x.key for x in b.acknowledge(1, 1040.0)] == [e.key]
+    assert b.visible() == [] and b.history[0].ack_unix == 1040.0
+    # info events are in the recent list, never on the board
+    b.apply(Event(1.0, 1.0, 1, "health", "signal_missing", "roll", "raised", "info", "no roll"), 1050.0)
+    assert b.visible() == [] and b.recent[-1][1].fault == "signal_missing"
+
+
+def test_live_dashboard_loop_refreshes_and_rings(mon: tuple[Monitor, FakeClock]) -> None:
+    m, _ = mon
+    buf = StringIO()
+    con = Console(file=buf, force_terminal=True, width=100, height=30)
+
+    async def main() -> None:
+        await run_dashboard(m, asyncio.Event(), duration=0.6, console=con)
+
+    asyncio.run(main())
+    out = buf.getvalue()
+    assert "\x07" in out  # the bell, for the unacknowledged alarm
+    assert "FDI AIRSPEED FAULT sys1" in out
