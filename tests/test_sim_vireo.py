@@ -210,7 +210,7 @@ def test_controller_tracks_roll_command_in_calm_air() -> None:
     assert np.sqrt(np.mean(err[level] ** 2)) < 0.5
     assert (s["phase"] == 1).sum() > 3 * 92  # it does turn
     # 0 -> 30 deg roll step (commanded at 30 deg/s): overshoot < 6 deg, within 1 deg after
-    # 4 s and 0.5 deg after 6 s (slowest closed-loop pair about -0.8 +- 1.5j rad/s)
+    # 4 s and 0.5 deg after 6 s (closed-loop pairs -0.94 +- 1.12j and -1.92 +- 3.79j rad/s)
     run = simulate_vireo(_calm(duration_s=20.0, roll_schedule=((5.0, 30.0),)))
     phi = np.degrees(run["roll_true"])
     e = phi - np.degrees(run["roll_cmd"])
