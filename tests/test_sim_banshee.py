@@ -141,6 +141,37 @@ def test_fast_path_is_the_logged_samples(logs: dict) -> None:
     assert [f.to_dict() for f in data.faults] == truth["faults"]
 
 
+def test_fast_path_equals_the_project_decoder_on_the_log(logs: dict) -> None:
+    """signals() is what groundfdi's own Decoder makes of the packed log."""
+    from groundfdi.profile import load_profile
+    from groundfdi.telemetry.decode import Decoder
+    from groundfdi.telemetry.tlog import read_source
+
+    name = "banshee_ramp"
+    log, _, _ = logs[name]
+    dec = Decoder(load_profile("banshee").telemetry)
+    got: dict[str, tuple[list[float], list[float]]] = {}
+    for recv_t, msg in read_source(log):
+        r = dec.decode(msg, recv_t)
+        if r is None:
+            continue
+        tb, updates, _ = r
+        for k, v in updates:
+            got.setdefault(k, ([], []))[0].append(tb)
+            got[k][1].append(v)
+    sig = b.run(b.scenario_params(name)).signals()
+    assert set(sig) <= set(got)
+    t_from = b.scenario_params(name).boot_offset_s + 1.5  # the decoder's source fallback
+    for k, (t, v) in sig.items():  # may feed a signal from a less preferred source at t = 0
+        gt, gv = np.asarray(got[k][0]), np.asarray(got[k][1])
+        gv, gt = gv[gt >= t_from], gt[gt >= t_from]
+        v, t = v[t >= t_from], t[t >= t_from]
+        assert gv.size == v.size, k
+        np.testing.assert_allclose(gv, v, rtol=1e-6, atol=1e-9, err_msg=k)
+        # message without a boot time (VFR_HUD, RPM, WIND): record time minus the clock offset
+        np.testing.assert_allclose(gt, t, atol=0.01, err_msg=k)
+
+
 # ---------------------------------------------------------------- physics
 
 

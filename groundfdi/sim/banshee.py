@@ -290,16 +290,18 @@ class FlightParams:
 # ----------------------------------------------------------------------------
 
 #: message streams, their emission order within one time step and record-time latency [s]
-#: (the slow messages first, so a pipeline triggered by the airspeed has them at t = 0)
+#: (HEARTBEAT first, so a reader knows the aircraft; then the messages with a boot time, so a
+#: decoder has the boot clock before the first message without one; VFR_HUD last, so a
+#: pipeline triggered by the airspeed has every other input of the tick)
 _STREAMS: tuple[tuple[str, str, float], ...] = (
     ("heartbeat", "heartbeat", 0.0),
-    ("wind", "wind", 0.0005),
     ("gps", "gps_raw_int", 0.001),
     ("global_position", "global_position_int", 0.002),
     ("scaled_pressure", "scaled_pressure", 0.003),
-    ("rpm", "rpm", 0.004),
-    ("highres_imu", "highres_imu", 0.005),
-    ("attitude", "attitude", 0.006),
+    ("highres_imu", "highres_imu", 0.004),
+    ("attitude", "attitude", 0.005),
+    ("wind", "wind", 0.0055),
+    ("rpm", "rpm", 0.006),
     ("vfr_hud", "vfr_hud", 0.007),
 )
 STREAM_LATENCY = {name: lat for name, _, lat in _STREAMS}
@@ -346,7 +348,9 @@ class FlightData:
         tb = p["t"] + off
         for k in ("vn", "ve", "vd"):
             out[k] = (tb, np.round(p[k] * 100) / 100.0)
-        out["alt"] = (tb, np.round(p["alt"] * 1000) / 1000.0)
+        alt = np.round(p["alt"] * 1000) / 1000.0
+        out["alt"] = (tb, alt)
+        out["rho"] = (tb, np.array([isa_density(a) for a in alt.tolist()]))  # as the decoder
         a = s["attitude"]
         tb = a["t"] + off
         for k in ("roll", "pitch", "yaw", "p", "q", "r"):
@@ -365,7 +369,8 @@ class FlightData:
         out["temperature"] = (tb, np.round((sp["temperature"] - 273.15) * 100) / 100 + 273.15)
         w = s["wind"]
         out["wind_speed"] = (w["t"] + off, w["speed"].astype(f32).astype(float))
-        out["wind_dir_to"] = (w["t"] + off, w["dir_to"])
+        frm = ((np.degrees(w["dir_to"]) + 180.0) % 360.0).astype(f32).astype(float)
+        out["wind_dir_to"] = (w["t"] + off, np.radians((frm + 180.0) % 360.0))
         return out
 
     def records(self) -> Iterator[tuple[float, str, int]]:
