@@ -250,7 +250,7 @@ def test_stuck_fault_phase_selection() -> None:
         assert f.t_start >= (40.0 if want == 1 else 10.0)
         assert f.kind == "stuck" and f.units == "deg" and f.detect_within_s == 9.0
         side = "right" if want else "left"
-        pos = run[f"elevon_{side}"]
+        pos = run[f"elevon_{side}_pos"]
         after = run.t >= f.t_start + 0.3
         np.testing.assert_allclose(np.degrees(pos[after]), f.magnitude, atol=1e-3)
 
@@ -332,3 +332,13 @@ def test_stuck_elevon_visible_in_decoded_log(right_m5_level: tuple[Path, Path]) 
     win = (ta > t0 + 0.1) & (ta < t0 + 0.4)
     pre = (ta > t0 - 3) & (ta < t0)
     assert att[win, 3].mean() - att[pre, 3].mean() > math.radians(15.0)
+    # the fast path holds the same samples as the log (MAVLink quantisation aside)
+    run = simulate_vireo(VireoFlight(duration_s=VIREO_SCENARIOS[log.stem][1], seed=2,
+                                     faults=VIREO_SCENARIOS[log.stem][2]))
+    c = run.contract()
+    np.testing.assert_array_equal(c["roll"], att[:, 2])
+    np.testing.assert_array_equal(c["p"], att[:, 3])
+    np.testing.assert_allclose(c["elevon_left"], np.radians(left), atol=1e-12)
+    np.testing.assert_allclose(c["elevon_right"], np.radians(right), atol=1e-12)
+    np.testing.assert_allclose(run.t_boot, att[:, 1], atol=5e-4)
+    assert [f.to_dict() for f in run.faults] == json.loads(truth.read_text())["faults"]

@@ -170,10 +170,13 @@ class VireoFlight:
 class VireoRun:
     """Sampled signals of one flight at the telemetry rate (angles rad, rates rad/s).
 
-    Measured (what the autopilot reports): ``roll pitch yaw p q r airspeed``; commands:
-    ``roll_cmd elevon_left_cmd elevon_right_cmd`` (what SERVO_OUTPUT_RAW carries); truth:
-    ``elevon_left elevon_right`` (surface positions) ``v p_true r_true roll_true yaw_true
-    v_gust p_gust north east``; ``phase`` (0 straight-and-level, 1 banked turn, 2 other).
+    ``t`` is seconds since the first record (boot clock = ``params.boot_s0 + t``).
+    Measured (what the autopilot reports): ``roll pitch yaw p q r airspeed`` (TAS);
+    commands: ``roll_cmd elevon_left_cmd elevon_right_cmd nav_bearing`` (what
+    NAV_CONTROLLER_OUTPUT / SERVO_OUTPUT_RAW carry); truth: ``elevon_left_pos
+    elevon_right_pos`` (surface positions) ``v p_true r_true roll_true yaw_true v_gust
+    p_gust north east stuck_left stuck_right``; ``phase`` (0 straight-and-level, 1 banked
+    turn, 2 other).
     """
 
     params: VireoFlight
@@ -183,6 +186,25 @@ class VireoRun:
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.signals[name]
+
+    @property
+    def t_boot(self) -> np.ndarray:
+        return self.params.boot_s0 + self.t
+
+    def contract(self) -> dict[str, np.ndarray]:
+        """The decoder's view of the ATTITUDE / SERVO_OUTPUT_RAW samples, under the
+        ``groundfdi.signals`` names: ATTITUDE fields as float32, elevon commands through
+        the PWM map in whole microseconds (``elevon_left`` / ``elevon_right`` are
+        *commands* in the telemetry contract), ``roll_cmd`` as nav_roll float32 degrees."""
+        s = self.signals
+        f32 = np.float32
+        out = {k: s[k].astype(f32).astype(float) for k in ("roll", "pitch", "yaw", "p", "q", "r")}
+        for side in ("left", "right"):
+            pwm = np.clip(np.rint(PWM_TRIM_US + PWM_SIGN * np.degrees(s[f"elevon_{side}_cmd"]) * PWM_US_PER_DEG),
+                          0, 65535)
+            out[f"elevon_{side}"] = np.radians(PWM_SIGN * (pwm - PWM_TRIM_US) / PWM_US_PER_DEG)
+        out["roll_cmd"] = np.radians(np.degrees(s["roll_cmd"]).astype(f32).astype(float))
+        return out
 
 
 def dryden_lateral(v0: float, height_agl: float, turbulence: str, span: float = 0.97
@@ -446,7 +468,7 @@ def simulate_vireo(p: VireoFlight) -> VireoRun:
     cos_th = math.cos(THETA0)
 
     names = ["roll", "pitch", "yaw", "p", "q", "r", "airspeed", "roll_cmd", "elevon_left_cmd",
-             "elevon_right_cmd", "elevon_left", "elevon_right", "v", "p_true", "r_true", "roll_true",
+             "elevon_right_cmd", "elevon_left_pos", "elevon_right_pos", "v", "p_true", "r_true", "roll_true",
              "yaw_true", "v_gust", "p_gust", "north", "east", "nav_bearing", "phase", "stuck_left", "stuck_right"]
     m_out = (n - 1) // dec + 1
     out = {k: np.empty(m_out) for k in names}
@@ -549,8 +571,8 @@ def simulate_vireo(p: VireoFlight) -> VireoRun:
             o["roll_cmd"][j] = phi_cmd
             o["elevon_left_cmd"][j] = dl
             o["elevon_right_cmd"][j] = dr
-            o["elevon_left"][j] = X[4]
-            o["elevon_right"][j] = X[6]
+            o["elevon_left_pos"][j] = X[4]
+            o["elevon_right_pos"][j] = X[6]
             o["v"][j] = v
             o["p_true"][j] = pr
             o["r_true"][j] = rr
