@@ -299,6 +299,15 @@ def test_airframe_varies_per_seed_within_spread() -> None:
             assert abs(getattr(a, name) / getattr(nom, name) - 1) <= 0.1 + 1e-12
 
 
+def test_bad_parameters_are_refused() -> None:
+    with pytest.raises(ValueError, match="fault kind"):
+        b.run(replace(_calm(), faults=(b.Fault("bird_strike", 1.0, 1.0),)))
+    with pytest.raises(ValueError, match="clog mode"):
+        b.run(replace(_calm(), faults=(b.Fault("clog", 1.0, 0.0, mode="soggy"),)))
+    with pytest.raises(ValueError, match="divide"):
+        b.run(replace(_calm(), rates=b.Rates(vfr_hud=30.0)))
+
+
 def test_takeoff_from_standstill_climbs_to_pattern() -> None:
     p = replace(_calm(duration_s=60.0), takeoff=True)
     tr = b.run(p).truth

@@ -533,7 +533,11 @@ def run(p: FlightParams) -> FlightData:
     """Simulate one flight and return every sensor sample (the fast path, no MAVLink)."""
     for f in p.faults:
         if f.kind not in Fault.KINDS:
-            raise ValueError(f"unknown fault kind {f.kind!r}")
+            raise ValueError(f"unknown fault kind {f.kind!r}; known: {', '.join(Fault.KINDS)}")
+        if f.kind == "clog" and f.mode not in ("trapped", "frozen"):
+            raise ValueError(f"clog mode must be 'trapped' or 'frozen', got {f.mode!r}")
+    if p.duration_s <= 0 or p.wind_speed < 0:
+        raise ValueError("duration_s must be > 0 and wind_speed >= 0")
     seeds = np.random.SeedSequence(p.seed).spawn(9)
     rng_af, rng_turb, rng_pitot, rng_baro, rng_imu, rng_att, rng_gps, rng_misc, _ = (
         np.random.default_rng(s) for s in seeds)
