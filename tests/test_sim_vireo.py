@@ -25,6 +25,7 @@ from groundfdi.sim.vireo import (
     StuckElevon,
     VireoFlight,
     VireoPlant,
+    VireoRun,
     dryden_gusts,
     dryden_lateral,
     simulate_vireo,
@@ -256,6 +257,13 @@ def test_stuck_fault_phase_selection() -> None:
 
 
 @pytest.fixture(scope="module")
+def right_m5_run() -> VireoRun:
+    """The fast path of the scenario vireo_right_stuck_m5_level (its seed is 2)."""
+    _, dur, faults = VIREO_SCENARIOS["vireo_right_stuck_m5_level"]
+    return simulate_vireo(VireoFlight(duration_s=dur, seed=2, faults=faults))
+
+
+@pytest.fixture(scope="module")
 def right_m5_level(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     out = tmp_path_factory.mktemp("vireo") / "vireo_right_stuck_m5_level.tlog"
     return simulate("vireo_right_stuck_m5_level", out)
@@ -300,7 +308,7 @@ def _decode(log: Path) -> dict[str, list]:
     return out
 
 
-def test_stuck_elevon_visible_in_decoded_log(right_m5_level: tuple[Path, Path]) -> None:
+def test_stuck_elevon_visible_in_decoded_log(right_m5_level: tuple[Path, Path], right_m5_run: VireoRun) -> None:
     log, truth = right_m5_level
     fault = json.loads(truth.read_text())["faults"][0]
     assert fault["fault"] == "right_elevon_stuck" and fault["magnitude"] == -5.0
@@ -333,8 +341,7 @@ def test_stuck_elevon_visible_in_decoded_log(right_m5_level: tuple[Path, Path]) 
     pre = (ta > t0 - 3) & (ta < t0)
     assert att[win, 3].mean() - att[pre, 3].mean() > math.radians(15.0)
     # the fast path holds the same samples as the log (MAVLink quantisation aside)
-    run = simulate_vireo(VireoFlight(duration_s=VIREO_SCENARIOS[log.stem][1], seed=2,
-                                     faults=VIREO_SCENARIOS[log.stem][2]))
+    run = right_m5_run
     c = run.contract()
     np.testing.assert_array_equal(c["roll"], att[:, 2])
     np.testing.assert_array_equal(c["p"], att[:, 3])
@@ -342,3 +349,34 @@ def test_stuck_elevon_visible_in_decoded_log(right_m5_level: tuple[Path, Path]) 
     np.testing.assert_allclose(c["elevon_right"], np.radians(right), atol=1e-12)
     np.testing.assert_allclose(run.t_boot, att[:, 1], atol=5e-4)
     assert [f.to_dict() for f in run.faults] == json.loads(truth.read_text())["faults"]
+
+
+def test_project_decoder_with_the_vireo_profile_reads_what_was_simulated(
+        right_m5_level: tuple[Path, Path], right_m5_run: VireoRun) -> None:
+    """The PWM map here and in configs/vireo.toml agree: the Decoder gives run.contract()."""
+    from groundfdi.profile import load_profile
+    from groundfdi.telemetry.decode import Decoder
+    from groundfdi.telemetry.tlog import read_source
+
+    log, _ = right_m5_level
+    dec = Decoder(load_profile("vireo").telemetry)
+    got: dict[str, tuple[list[float], list[float]]] = {}
+    for recv_t, msg in read_source(log):
+        r = dec.decode(msg, recv_t)
+        if r is None:
+            continue
+        tb, updates, _ = r
+        for k, v in updates:
+            got.setdefault(k, ([], []))[0].append(tb)
+            got[k][1].append(v)
+    run = right_m5_run
+    c = run.contract()
+    for k in ("roll", "p", "r", "elevon_left", "elevon_right"):
+        gt, gv = np.asarray(got[k][0]), np.asarray(got[k][1])
+        assert gv.size == c[k].size, k
+        np.testing.assert_allclose(gv, c[k], rtol=1e-6, atol=1e-9, err_msg=k)
+        np.testing.assert_allclose(gt, run.t_boot, atol=2e-3, err_msg=k)  # SERVO: record time - offset
+    # nav_roll at 10 Hz: the decoded values are samples of the command
+    gv = np.asarray(got["roll_cmd"][1])
+    assert 0.9 * 10 * run.t[-1] < gv.size < 1.1 * 10 * run.t[-1]
+    assert set(np.round(gv, 6)) <= set(np.round(c["roll_cmd"], 6))
