@@ -32,8 +32,10 @@ class Run:
     pipeline: Any = None
 
 
-def drive(flight: sa.Flight, params: Any, profile: Any, gaps: tuple[tuple[float, float], ...] = ()) -> Run:
-    """Step the pipeline on every IMU sample of ``flight``; ``gaps`` (t0, t1) drop all messages."""
+def drive(flight: sa.Flight, params: Any, profile: Any, gaps: tuple[tuple[float, float], ...] = (),
+          mute_outputs: tuple[tuple[float, float], ...] = ()) -> Run:
+    """Step the pipeline on every IMU sample of ``flight``; ``gaps`` (t0, t1) drop all messages,
+    ``mute_outputs`` (t0, t1) drop the air-data and attitude messages only."""
     P = pipeline_class("airdata")(params, profile)
     sig = SignalState()
     sigs = flight.signals()
@@ -67,6 +69,8 @@ def drive(flight: sa.Flight, params: Any, profile: Any, gaps: tuple[tuple[float,
         for lst in rec.values():
             if len(lst) < k + 1:
                 lst.append(math.nan)
+        if any(a <= t_rel[k] < b for a, b in mute_outputs):
+            continue
         for name in OUTPUTS:
             val[name] = cols[name][k]
             tim[name] = t

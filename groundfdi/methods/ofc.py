@@ -9,10 +9,12 @@ detection is ``D_i = max(F_A,i, OFC_i)`` (Fig. 4(b)).
 
 ``OscillationDetector`` keeps the side (+1 / -1) and time of each new excursion beyond the
 thresholds; consecutive recorded excursions alternate by construction, so the number of
-recorded excursions inside the window is the number of alternating threshold crossings. It
-stays active while that count is at least ``excursions`` and the estimate was beyond a
-threshold within the last ``hold_s`` (which bridges the zero crossings and ends the
-indication soon after the oscillation stops).
+recorded excursions inside the window is the number of alternating threshold crossings. An
+oscillation is confirmed when a new excursion is at least the ``excursions``-th within
+``window_s``; the indication stays on while the estimate was beyond a threshold within the
+last ``hold_s`` (which bridges the zero crossings and ends it soon after the oscillation
+stops) and the last alternation is less than a window old (a fault that settles on one side
+is no longer an oscillation).
 
 ``TrendFit`` classifies a flagged fault as a bias or a drift from a least-squares line through
 the fault estimate since the detection (running sums, O(1) per sample).
@@ -40,6 +42,7 @@ class OscillationDetector:
         self._events: deque[tuple[float, int, float]] = deque()  # (t, side, peak |value|)
         self._side = 0
         self._t_beyond = -math.inf
+        self._confirmed = False
         self.active = False
 
     def update(self, t: float, value: float) -> bool:
@@ -56,12 +59,16 @@ class OscillationDetector:
                 t0, s0, pk = ev[-1]
                 if abs(value) > pk:
                     ev[-1] = (t0, s0, abs(value))
-        lo = t - self.window_s
-        while ev and ev[0][0] < lo:
-            ev.popleft()
-        self.active = len(ev) >= self.excursions and t - self._t_beyond <= self.hold_s
-        if not ev:
+            if ev and ev[-1][0] == t:  # a new excursion: is it the n-th within the window?
+                lo = t - self.window_s
+                while ev and ev[0][0] < lo:
+                    ev.popleft()
+                self._confirmed = len(ev) >= self.excursions
+        if ev and t - ev[-1][0] > self.window_s:  # no alternation for a whole window
+            ev.clear()
             self._side = 0
+            self._confirmed = False
+        self.active = self._confirmed and t - self._t_beyond <= self.hold_s
         return self.active
 
     @property

@@ -31,7 +31,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 
@@ -80,8 +80,8 @@ class AirdataParams:
     q_air: list[float] = param([0.0, 0.0, 0.0], doc="extra random-walk noise density on V, alpha, beta "
                                "for air-mass motion (turbulence) the kinematic model does not see "
                                "[m/s/sqrt(s), rad/sqrt(s), rad/sqrt(s)]; 0 = the paper")
-    integrator: Literal["heun", "rk4"] = param("heun", doc="integration of the sigma points over the "
-                                               "sample interval (32)")
+    integrator: str = param("heun", doc="integration of the sigma points over the sample interval (32): "
+                            "heun (trapezoid) or rk4", choices=("heun", "rk4"))
     init_state: list[float] = param([], doc="initial state [V, alpha, beta, phi, theta, psi]; "
                                     "empty = the first measurements")
     p0: list[float] = param([1e4, 1e-2, 1e-2, 1e-2, 1e-2, 1e-2], doc="initial covariance diagonal P_0")
@@ -90,12 +90,12 @@ class AirdataParams:
                              source=LU + " III D")
     threshold: list[float] = param([0.2, 1e-4, 5e-5], doc="FDI thresholds T_i on C_ii [m^2/s^2, rad^2, rad^2]",
                                    source=LU + " III D")
-    variant: Literal["ats", "rts", "ukf"] = param("ats", doc="ats = ATS-UKF; rts / ukf: the paper's "
-                                                  "comparison filters (no FDI)")
-    fault_columns: Literal["flagged", "all"] = param("flagged", doc="faults the three-step update "
-                                                     "estimates: the flagged sensors, or all three")
-    measurement_model: Literal["simple", "vane"] = param("simple", doc="simple = (19)-(24); "
-                                                         "vane = real-life boom model (68)-(70)")
+    variant: str = param("ats", doc="ats = ATS-UKF; rts, ukf = the paper's comparison filters (no FDI)",
+                         choices=("ats", "rts", "ukf"))
+    fault_columns: str = param("flagged", doc="faults the three-step update estimates: the flagged "
+                               "sensors, or all three", choices=("flagged", "all"))
+    measurement_model: str = param("simple", doc="simple = (19)-(24); vane = real-life boom model "
+                                   "(68)-(70)", choices=("simple", "vane"))
     c_alpha0: float = param(0.0, doc="alpha vane offset C_alpha0 (69)", units="rad")
     c_up: float = param(0.0, doc="up-wash factor C_up (69)")
     x_alpha: float = param(0.0, doc="alpha vane position term x_alpha of (69) (paper's sign)", units="m")
@@ -141,10 +141,11 @@ class AirdataParams:
             sigma_w=(self.sigma_accel,) * 3 + (self.sigma_gyro,) * 3,
             sigma_v=(self.sigma_airspeed, self.sigma_vane, self.sigma_vane) + (self.sigma_attitude,) * 3,
             alpha0=self.alpha0, beta0=self.beta0, kappa=self.kappa,
-            q_air=tuple(self.q_air), integrator=self.integrator)  # type: ignore[arg-type]
+            q_air=(self.q_air[0], self.q_air[1], self.q_air[2]), integrator=self.integrator)
 
     def config(self) -> AtsConfig:
-        return AtsConfig(window=self.window, eta=tuple(self.eta), threshold=tuple(self.threshold),  # type: ignore[arg-type]
+        return AtsConfig(window=self.window, eta=(self.eta[0], self.eta[1], self.eta[2]),
+                         threshold=(self.threshold[0], self.threshold[1], self.threshold[2]),
                          variant=self.variant, fault_columns=self.fault_columns)
 
     def vane(self) -> VaneModel | None:
