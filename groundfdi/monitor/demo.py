@@ -73,6 +73,27 @@ DEMO_AIRCRAFT: tuple[tuple[int, str, Callable[[int, float], Callable[[MavEmitter
 )
 
 
+def render_demo_aircraft(sysid: int, fault_at: float) -> list[Record]:
+    """One demo aircraft's flight (a top-level function, for a worker process)."""
+    for sid, _doc, make in DEMO_AIRCRAFT:
+        if sid == sysid:
+            return render(make(sysid, fault_at), sysid)
+    raise KeyError(sysid)
+
+
+async def render_all(fault_at: float) -> list[tuple[int, list[Record] | BaseException]]:
+    """Simulate the demo flights (a few seconds, in a thread so the dashboard stays live)
+    before any of them streams, so no simulator competes with the monitor's event loop
+    once the aircraft are flying."""
+    out: list[tuple[int, list[Record] | BaseException]] = []
+    for sid, _doc, _make in DEMO_AIRCRAFT:
+        try:
+            out.append((sid, await asyncio.to_thread(render_demo_aircraft, sid, fault_at)))
+        except Exception as e:
+            out.append((sid, e))
+    return out
+
+
 # ---------------------------------------------------------------------- streaming
 class UdpStreamer:
     """Streams records to ``addr`` paced by their record times (``speed`` x real time),
@@ -159,15 +180,13 @@ async def run_demo(port: int = 0, fault_at: float = 60.0, speed: float = 1.0, da
     tasks: list[asyncio.Task[Any]] = []
 
     async def feed() -> None:
-        await asyncio.sleep(0)  # the monitor's link is open once run_monitor started it
-        while mon.links[0].local_address is None:
+        while mon.links[0].local_address is None:  # open once run_monitor has started the monitor
             await asyncio.sleep(0.05)
         addr = ("127.0.0.1", mon.links[0].local_address[1])
-        for sysid, _doc, make in DEMO_AIRCRAFT:
-            try:
-                recs = await asyncio.to_thread(render, make(sysid, fault_at), sysid)
-            except Exception as e:  # a simulator still being finished must not stop the demo
-                mon.warnings.append(f"sys{sysid}: simulator failed: {type(e).__name__}: {e}")
+        flights = await render_all(fault_at)
+        for sysid, recs in flights:
+            if isinstance(recs, BaseException):  # a simulator being finished must not stop the demo
+                mon.warnings.append(f"sys{sysid}: simulator failed: {type(recs).__name__}: {recs}")
                 continue
             s = UdpStreamer(recs, addr, speed=speed, loops=0)
             streamers.append(s)
