@@ -28,6 +28,7 @@ from groundfdi.sim.vireo import (
     VireoRun,
     dryden_gusts,
     dryden_lateral,
+    scenario_params,
     simulate_vireo,
     van_loan,
 )
@@ -259,8 +260,7 @@ def test_stuck_fault_phase_selection() -> None:
 @pytest.fixture(scope="module")
 def right_m5_run() -> VireoRun:
     """The fast path of the scenario vireo_right_stuck_m5_level (its seed is 2)."""
-    _, dur, faults = VIREO_SCENARIOS["vireo_right_stuck_m5_level"]
-    return simulate_vireo(VireoFlight(duration_s=dur, seed=2, faults=faults))
+    return simulate_vireo(scenario_params("vireo_right_stuck_m5_level"))
 
 
 @pytest.fixture(scope="module")
@@ -280,9 +280,9 @@ def test_scenarios_registered_and_deterministic(right_m5_level: tuple[Path, Path
 
 def test_log_size_within_budget(right_m5_level: tuple[Path, Path]) -> None:
     log, _ = right_m5_level
-    per_s = log.stat().st_size / VIREO_SCENARIOS["vireo_right_stuck_m5_level"][1]
+    per_s = log.stat().st_size / VIREO_SCENARIOS["vireo_right_stuck_m5_level"].duration
     assert 6_000 < per_s < 10_000  # ATTITUDE + SERVO_OUTPUT_RAW at 92 Hz is ~8 kB/s
-    assert max(d for _, d, _ in VIREO_SCENARIOS.values()) * per_s <= 2_000_000
+    assert max(sc.duration for sc in VIREO_SCENARIOS.values()) * per_s <= 2_000_000
 
 
 def _decode(log: Path) -> dict[str, list]:

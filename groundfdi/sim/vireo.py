@@ -39,7 +39,7 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import numpy as np
 import scipy.linalg
@@ -657,41 +657,62 @@ def fly(p: VireoFlight, emitter: MavEmitter, t0_unix: float = T0_UNIX) -> VireoR
 
 # --- scenarios (Table 4 test points: right elevon stuck at -5, -6, -7 deg; left-stuck too) ---
 
-#: name -> (doc, duration [s], faults); fault-free lead-in >= 40 s, >= 35 s after the fault
-VIREO_SCENARIOS: dict[str, tuple[str, float, tuple[StuckElevon, ...]]] = {
-    "vireo_nominal": (
+class ScenarioSpec(NamedTuple):
+    doc: str
+    duration: float  # [s]
+    faults: tuple[StuckElevon, ...]
+    turbulence: Literal["none", "light", "moderate"] = "light"
+
+    def flight(self, seed: int) -> VireoFlight:
+        return VireoFlight(duration_s=self.duration, seed=seed, faults=self.faults, turbulence=self.turbulence)
+
+
+#: the registered scenarios, seeds 1, 2, ... in this order; fault-free lead-in >= 40 s,
+#: >= 35 s after the fault (detect_within_s is 9)
+VIREO_SCENARIOS: dict[str, ScenarioSpec] = {
+    "vireo_nominal": ScenarioSpec(
         "Vireo flying wing, 2 min rectangular pattern, light turbulence, no fault", 120.0, ()),
-    "vireo_right_stuck_m5_level": (
+    "vireo_right_stuck_m5_level": ScenarioSpec(
         "Vireo, right elevon stuck at -5 deg in a straight-and-level leg (Table 4, -5 deg points)",
         90.0, (StuckElevon("right", -5.0, 45.0, "level"),)),
-    "vireo_right_stuck_m5_turn": (
+    "vireo_right_stuck_m5_turn": ScenarioSpec(
         "Vireo, right elevon stuck at -5 deg in a banked turn (Table 4, -5 deg points)",
         90.0, (StuckElevon("right", -5.0, 40.0, "turn"),)),
-    "vireo_right_stuck_m6_level": (
+    "vireo_right_stuck_m6_level": ScenarioSpec(
         "Vireo, right elevon stuck at -6 deg in a straight-and-level leg (Table 4 FLT33 T4)",
         90.0, (StuckElevon("right", -6.0, 45.0, "level"),)),
-    "vireo_right_stuck_m7_turn": (
+    "vireo_right_stuck_m7_turn": ScenarioSpec(
         "Vireo, right elevon stuck at -7 deg in a banked turn (Table 4 FLT33 T5/T6)",
         90.0, (StuckElevon("right", -7.0, 40.0, "turn"),)),
-    "vireo_left_stuck_level": (
+    "vireo_left_stuck_level": ScenarioSpec(
         "Vireo, left elevon stuck at -5 deg in a straight-and-level leg", 90.0,
         (StuckElevon("left", -5.0, 45.0, "level"),)),
-    "vireo_left_stuck_turn": (
+    "vireo_left_stuck_turn": ScenarioSpec(
         "Vireo, left elevon stuck at -5 deg in a banked turn", 90.0,
         (StuckElevon("left", -5.0, 40.0, "turn"),)),
+    "vireo_nominal_calm": ScenarioSpec(
+        "Vireo, 2 min rectangular pattern in calm air (sensor noise only), no fault", 120.0, (), "none"),
+    "vireo_right_stuck_m5_level_calm": ScenarioSpec(
+        "Vireo, right elevon stuck at -5 deg in a level leg, calm air (sensor noise only)", 90.0,
+        (StuckElevon("right", -5.0, 45.0, "level"),), "none"),
 }
 
 
-def _register(name: str, doc: str, duration: float, faults: tuple[StuckElevon, ...], seed: int) -> None:
+def scenario_params(name: str) -> VireoFlight:
+    """The flight parameters of a registered scenario at its registered seed."""
+    return VIREO_SCENARIOS[name].flight(list(VIREO_SCENARIOS).index(name) + 1)
+
+
+def _register(name: str, spec: ScenarioSpec, seed: int) -> None:
     def run(factory: EmitterFactory, seed: int) -> list[TruthFault]:
-        p = VireoFlight(duration_s=duration, seed=seed, faults=faults)
+        p = spec.flight(seed)
         out = fly(p, factory(p.sysid))
-        if len(out.faults) != len(faults):
-            raise RuntimeError(f"{name}: {len(faults) - len(out.faults)} fault(s) never found their flight phase")
+        if len(out.faults) != len(spec.faults):
+            raise RuntimeError(f"{name}: {len(spec.faults) - len(out.faults)} fault(s) never found their flight phase")
         return out.faults
 
-    scenario(name, doc, seed=seed)(run)
+    scenario(name, spec.doc, seed=seed)(run)
 
 
-for _seed, (_name, (_doc, _dur, _faults)) in enumerate(VIREO_SCENARIOS.items(), start=1):
-    _register(_name, _doc, _dur, _faults, _seed)
+for _seed, (_name, _spec) in enumerate(VIREO_SCENARIOS.items(), start=1):
+    _register(_name, _spec, _seed)
