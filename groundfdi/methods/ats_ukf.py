@@ -101,7 +101,7 @@ class StepResult:
     mode: int
     innovation: np.ndarray  # gamma_k (6,), NaN where not measured this step
     C: np.ndarray  # C_ii,k (3,) of (66)
-    flags: np.ndarray  # F_A (3,) bool
+    flags: np.ndarray  # F_A (3,) bool (a new array each step)
     f_hat: np.ndarray  # (42), 0 where not estimated
     f_bar: np.ndarray  # (67)
     f_std: np.ndarray  # sqrt(diag P^f), NaN where not estimated
@@ -246,47 +246,43 @@ class AtsUkf:
             if full and np.all(np.abs(self.dC) < self.eta):
                 self.mode = MODE_UKF  # from the next step on
         elif cfg.variant == "ats":
-            self.flags = np.where(air, self.C > self.T, self.flags)
+            hit = self.C > self.T
+            self.flags = hit if obs is None else np.where(air, hit, self.flags)
             self.mode = MODE_RTS if self.flags.any() else MODE_UKF
         Si = np.linalg.inv(S)
         K = Pxy_o @ Si  # (44) / (47)
-        self.f_hat[:] = 0.0
-        self.f_std[:] = np.nan
+        f_hat = np.zeros(P_FAULTS)
+        f_std = np.full(P_FAULTS, np.nan)
+        x = xp + K @ g  # (48)
+        P = Pp - K @ Pxy_o.T  # (49): K P_yy K^T = K P_xy^T
         if self.mode == MODE_RTS:
-            sens = np.flatnonzero(self.flags & air) if not self._all_cols else np.flatnonzero(air)
+            sens = np.flatnonzero(air if self._all_cols else self.flags & air)
             if obs is None:
                 rows = sens
             else:
                 pos = {int(o): i for i, o in enumerate(obs)}
                 rows = np.array([pos[int(s)] for s in sens], dtype=int)
             if rows.size:
-                M = Si[np.ix_(rows, rows)]  # F^T P_yy^-1 F
+                Sir = Si[rows]  # F^T P_yy^-1
+                M = Sir[:, rows]  # F^T P_yy^-1 F
                 Pf = np.linalg.inv(M)  # (43)
-                fh = Pf @ (Si[rows, :] @ g)  # (41)-(42)
-                corr = g.copy()
-                corr[rows] -= fh  # gamma - F f_hat
-                SmF = S.copy()
-                SmF[np.ix_(rows, rows)] -= Pf  # P_yy - F P^f F^T
-                self.x = xp + K @ corr  # (45)
-                self.P = Pp - K @ SmF @ K.T  # (46)
-                self.f_hat[sens] = fh
-                self.f_std[sens] = np.sqrt(np.diag(Pf))
-            else:
-                self.x = xp + K @ g
-                self.P = Pp - K @ S @ K.T
-        else:
-            self.x = xp + K @ g  # (48)
-            self.P = Pp - K @ S @ K.T  # (49)
-        self.P = 0.5 * (self.P + self.P.T)
-        self.x[5] = wrap_pi(self.x[5])
-        self.gamma = gamma
+                fh = Pf @ (Sir @ g)  # (41)-(42)
+                Kr = K[:, rows]  # K F
+                x -= Kr @ fh  # (45): x^- + K (gamma - F f_hat)
+                P += Kr @ Pf @ Kr.T  # (46): P^- - K (P_yy - F P^f F^T) K^T
+                f_hat[sens] = fh
+                f_std[sens] = np.sqrt(np.diag(Pf))
+        self.P = 0.5 * (P + P.T)
+        x[5] = wrap_pi(x[5])
+        self.x = x
+        self.f_hat, self.f_std, self.gamma = f_hat, f_std, gamma
         flags = self.flags if self.mode != MODE_INIT else np.zeros(P_FAULTS, dtype=bool)
-        f_bar = np.where(flags, self.f_hat, 0.0)  # (67)
+        f_bar = np.where(flags, f_hat, 0.0)  # (67)
         if obs is not None:
             gamma = gamma.copy()
             gamma[~avail] = np.nan
-        return StepResult(self.mode, gamma, self.C.copy(), flags.copy(), self.f_hat.copy(), f_bar,
-                          self.f_std.copy(), 6 if obs is None else int(obs.size))
+        return StepResult(self.mode, gamma, self.C, flags, f_hat, f_bar, f_std,
+                          6 if obs is None else int(obs.size))
 
     def _push_innovation(self, gamma: np.ndarray, air: np.ndarray) -> None:
         """Windowed innovation covariance (66), diagonal of the air-data block, and its change
