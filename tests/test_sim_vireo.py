@@ -200,6 +200,9 @@ def test_gust_sequence_is_the_discrete_recursion_with_the_right_spread() -> None
     # same generator, shorter run: same prefix (the draws do not depend on the duration)
     np.testing.assert_array_equal(dryden_gusts(p, 500, np.random.default_rng(1)), g[:500])
     assert not np.any(dryden_gusts(VireoFlight(turbulence="none"), 50, np.random.default_rng(7)))
+    no_roll = dryden_gusts(VireoFlight(rolling_gust=False), 500, np.random.default_rng(1))
+    np.testing.assert_array_equal(no_roll[:, 0], g[:500, 0])
+    assert not np.any(no_roll[:, 1])
 
 
 def test_controller_tracks_roll_command_in_calm_air() -> None:

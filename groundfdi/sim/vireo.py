@@ -150,6 +150,7 @@ class VireoFlight:
     roll_schedule: tuple[tuple[float, float], ...] = ()
     # turbulence and sensors
     turbulence: Literal["none", "light", "moderate"] = "light"
+    rolling_gust: bool = True  # include the Dryden p_g (dominant for this 0.97 m span)
     sigma_rate_deg_s: float = 0.2  # p, q, r (paper's R for r, Sect. 3.3.2)
     sigma_angle_deg: float = 0.2  # phi, theta (paper's R for phi)
     sigma_heading_deg: float = 0.5
@@ -283,7 +284,8 @@ def dryden_gusts(p: VireoFlight, n: int, rng: np.random.Generator) -> np.ndarray
         e[j, 0] = 1.0
         num, den = scipy.signal.ss2tf(phi[:2, :2], e, c[:1, :2], np.zeros((1, 1)))
         out[:, 0] += scipy.signal.lfilter(num[0], den, w[:, j])
-    out[:, 1] = scipy.signal.lfilter([0.0, 1.0], [1.0, -phi[2, 2]], w[:, 2])
+    if p.rolling_gust:
+        out[:, 1] = scipy.signal.lfilter([0.0, 1.0], [1.0, -phi[2, 2]], w[:, 2])
     return out[burn:]
 
 
