@@ -17,7 +17,7 @@ from flightgen import Flight, write_flight
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from groundfdi.monitor.demo import UdpStreamer
+from groundfdi.monitor.demo import UdpStreamer, merge
 from groundfdi.monitor.links import parse_url
 from groundfdi.profile import MonitorConfig
 from groundfdi.replay import replay
@@ -318,3 +318,176 @@ def _render(mon) -> str:  # type: ignore[no-untyped-def]
     con = Console(file=StringIO(), force_terminal=True, record=True, width=80, height=24)
     con.print(Dashboard(mon))
     return con.export_text()
+
+
+# ---------------------------------------------------------------------- signing
+def resign(recs: list[tuple[float, bytes]], sysid: int, key: bytes | None,
+           timestamp: int | None = None) -> list[tuple[float, bytes]]:
+    """The same frames re-packed as ``sysid``, signed with ``key`` (None: unsigned)."""
+    from groundfdi.monitor.links import signing_timestamp
+
+    rd = mavlink2.MAVLink(None)
+    wr = mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=1)
+    if key is not None:
+        wr.signing.secret_key = key
+        wr.signing.sign_outgoing = True
+        wr.signing.timestamp = signing_timestamp() if timestamp is None else timestamp
+    out = []
+    for t, b in recs:
+        for m in rd.parse_buffer(b) or []:
+            out.append((t, bytes(m.pack(wr))))
+    return out
+
+
+def test_signing_required_drops_unsigned_and_wrongly_signed_and_signs_ours(frozen: Path, tmp_path: Path) -> None:
+    """sys1 signed with the key, sys2 unsigned, sys3 signed with another key, on one link:
+    only sys1 reaches the router; the drops are counted; our STATUSTEXT is signed."""
+    import hashlib
+
+    from groundfdi.monitor.daemon import Monitor
+
+    keyfile = tmp_path / "signing.key"
+    keyfile.write_text("correct horse battery staple\n")
+    key = hashlib.sha256(b"correct horse battery staple").digest()
+    other = hashlib.sha256(b"another key").digest()
+    recs = records(frozen)
+    good, unsigned, wrong = resign(recs, 1, key), resign(recs, 2, None), resign(recs, 3, other)
+    gcs = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    gcs.bind(("127.0.0.1", 0))
+    gcs.settimeout(0.05)
+    cfg = health_only_config(tmp_path, signing_key_file=str(keyfile), require_signing=True)
+    mon = Monitor(cfg, ["udpin:127.0.0.1:0"], [f"udpout:127.0.0.1:{gcs.getsockname()[1]}"], tmp_path / "a.jsonl")
+    got: list[bytes] = []
+    sim: dict[str, UdpStreamer] = {}
+
+    async def body() -> None:
+        port = mon.links[0].local_address[1]
+        sim["s"] = UdpStreamer(merge(good, unsigned, wrong), ("127.0.0.1", port), speed=4.0)
+        await sim["s"].run()
+        await asyncio.sleep(0.3)
+
+    try:
+        asyncio.run(with_monitor(mon, body))
+        while True:
+            try:
+                got.append(gcs.recv(4096))
+            except (TimeoutError, BlockingIOError):
+                break
+    finally:
+        gcs.close()
+    c = mon.links[0].counters
+    assert sorted(mon.router.aircraft) == [1]
+    assert c.messages == len(good) and c.unsigned_dropped == len(unsigned) and c.bad_signature_dropped == len(wrong)
+    assert frozen_raised(read_jsonl(tmp_path / "a.jsonl"), 1)
+    ours = statustexts(got, key)
+    assert ours and all(src == 254 and signed for src, _sev, _t, signed in ours)
+    assert any(t.startswith("FDI AIRSPEED FAULT sys1") for _s, _v, t, _g in ours)
+    assert not statustexts(got, other)  # they do not verify with another key
+    back = statustexts(sim["s"].received, key)  # and on the aircraft's own link, signed too
+    assert back and all(g for *_x, g in back)
+
+
+def test_signing_optional_accepts_unsigned_but_never_a_bad_or_replayed_signature(frozen: Path) -> None:
+    import hashlib
+
+    from groundfdi.monitor.links import Link
+
+    key = hashlib.sha256(b"k").digest()
+    seen: list[int] = []
+    link = Link("udpin:127.0.0.1:0", lambda _l, _a, m, _t: seen.append(m.get_srcSystem()), signing_key=key,
+                require_signing=False)
+    recs = records(frozen)[:200]
+    for group in (resign(recs, 1, key), resign(recs, 2, None), resign(recs, 3, hashlib.sha256(b"x").digest())):
+        for _t, b in group:
+            link.feed_datagram(b, ("127.0.0.1", 5), 0.0)
+    assert seen.count(1) == 200 and seen.count(2) == 200 and 3 not in seen
+    assert link.counters.bad_signature_dropped == 200 and link.counters.unsigned_dropped == 0
+    # a replayed signed frame (its timestamp not newer than the stream's) is dropped
+    replay_frame = resign(recs[:1], 1, key, timestamp=5)[0][1]
+    link.feed_datagram(replay_frame, ("127.0.0.1", 5), 0.0)
+    assert seen.count(1) == 200 and link.counters.bad_signature_dropped == 201
+
+
+# ---------------------------------------------------------------------- through MAVProxy
+def _mavproxy() -> list[str] | None:
+    import shutil
+
+    exe = shutil.which("mavproxy.py") or str(Path(sys.executable).parent / "mavproxy.py")
+    if not Path(exe).is_file():
+        return None
+    try:
+        import MAVProxy  # noqa: F401
+    except ImportError:
+        return None
+    return [sys.executable, exe]
+
+
+def test_end_to_end_through_mavproxy(frozen: Path, tmp_path: Path) -> None:
+    """simulator -> MAVProxy (the router, PyPI MAVProxy) -> monitor; the monitor's STATUSTEXT
+    goes back through MAVProxy, which logs it in its own tlog and forwards it to the aircraft."""
+    cmd = _mavproxy()
+    if cmd is None:
+        pytest.skip("MAVProxy is not installed (pip install MAVProxy, the 'test' extra)")
+    from groundfdi.monitor.daemon import Monitor
+
+    mpx_in = free_udp_port()
+    from groundfdi.profile import load_monitor_config
+
+    mon = Monitor(load_monitor_config(ROOT / "configs" / "monitor.toml"), ["udpin:127.0.0.1:0"], [],
+                  tmp_path / "a.jsonl")
+    mpx_log = tmp_path / "mavproxy.tlog"
+    proc_box: dict[str, subprocess.Popen[str]] = {}
+    sim: dict[str, UdpStreamer] = {}
+
+    async def body() -> None:
+        port = mon.links[0].local_address[1]
+        proc_box["p"] = subprocess.Popen(
+            [*cmd, f"--master=udpin:127.0.0.1:{mpx_in}", f"--out=udpout:127.0.0.1:{port}", "--daemon",
+             "--non-interactive", "--nowait", f"--logfile={mpx_log}", f"--state-basedir={tmp_path}"],
+            cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        # pre-roll: sys1 heartbeats into MAVProxy until the monitor hears them through it
+        hb: list[bytes] = []
+        from groundfdi.telemetry.encode import MavEmitter
+
+        em = MavEmitter(lambda _t, b: hb.append(b), sysid=1)
+        tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            for _ in range(200):  # <= 40 s for MAVProxy to start on a loaded machine
+                em.heartbeat(0.0)
+                tx.sendto(hb.pop(), ("127.0.0.1", mpx_in))
+                if 1 in mon.router.aircraft:
+                    break
+                if proc_box["p"].poll() is not None:
+                    break
+                await asyncio.sleep(0.2)
+        finally:
+            tx.close()
+        if 1 not in mon.router.aircraft:
+            return
+        sim["s"] = UdpStreamer(records(frozen), ("127.0.0.1", mpx_in), speed=3.0)
+        await sim["s"].run()
+        await asyncio.sleep(1.0)
+
+    try:
+        asyncio.run(with_monitor(mon, body))
+    finally:
+        p = proc_box.get("p")
+        out = ""
+        if p is not None:
+            p.terminate()
+            try:
+                out = p.communicate(timeout=20)[0]
+            except subprocess.TimeoutExpired:
+                p.kill()
+                out = p.communicate()[0]
+    if 1 not in mon.router.aircraft:
+        pytest.skip(f"MAVProxy did not forward within 40 s here: {out[-500:]}")
+    ev = read_jsonl(tmp_path / "a.jsonl")
+    assert frozen_raised(ev, 1)
+    # MAVProxy's own log holds the STATUSTEXT it routed from the monitor (system 254)
+    logged = [(m.get_srcSystem(), m.severity, m.text) for _t, m in read_tlog(mpx_log) if m.get_type() == "STATUSTEXT"]
+    assert any(s == 254 and v == mavlink2.MAV_SEVERITY_CRITICAL
+               and t.startswith("FDI AIRSPEED FAULT sys1 airspeed FROZEN") for s, v, t in logged), logged
+    # and forwarded it to the aircraft side
+    assert any(t.startswith("FDI AIRSPEED FAULT sys1") for _s, _v, t, _g in statustexts(sim["s"].received))
+
