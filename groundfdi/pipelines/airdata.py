@@ -48,6 +48,7 @@ LU = "Lu et al. 2016"
 SENSORS = ("airspeed", "aoa", "ssa")
 FAULTS = ("airspeed_sensor", "aoa_sensor", "sideslip_sensor")
 SERIES_SUFFIX = ("V", "alpha", "beta")
+STATE_SERIES = ("V", "alpha", "beta", "phi", "theta", "psi")
 LABEL = ("AIRSPEED", "AOA", "SSA")
 OUTPUTS = ("airspeed", "aoa", "ssa", "roll", "pitch", "yaw")
 IMU = ("ax", "ay", "az", "gyro_x", "gyro_y", "gyro_z")
@@ -290,16 +291,21 @@ class AirdataPipeline(Pipeline):
         return self._epoch(pend[0], pend[1], t, sig)
 
     def _measurements(self, te: float, sig: SignalState) -> tuple[np.ndarray, np.ndarray]:
-        v, tm = sig.value, sig.time
-        y = np.array([v[n] for n in OUTPUTS])
+        """y (6,) and which outputs are new since their last use and not older than
+        ``meas_max_lag_s`` before the epoch ``te``."""
+        v, tm, used = sig.value, sig.time, self._last_used
+        ys = [v[n] for n in OUTPUTS]
         if self._ias:
-            y[0] = tas_from_ias(y[0], v["rho"])
+            ys[0] = tas_from_ias(ys[0], v["rho"])
         lo = te - self.params.meas_max_lag_s
-        avail = np.array([tm[n] >= lo and tm[n] > self._last_used[n] for n in OUTPUTS])
-        for n, a in zip(OUTPUTS, avail, strict=True):
+        av = []
+        for n in OUTPUTS:
+            ti = tm[n]
+            a = ti >= lo and ti > used[n]
             if a:
-                self._last_used[n] = tm[n]
-        return y, avail
+                used[n] = ti
+            av.append(a)
+        return np.array(ys), np.array(av)
 
     def _epoch(self, te: float, u: np.ndarray, t: float, sig: SignalState) -> list[Verdict]:
         p: AirdataParams = self.params
@@ -319,35 +325,39 @@ class AirdataPipeline(Pipeline):
         r = f.step(u, y, dt, avail)
         s = self.series
         s["mode"] = float(r.mode)
-        for k, name in enumerate(("V", "alpha", "beta", "phi", "theta", "psi")):
-            s[name] = float(f.x[k])
+        s.update(zip(STATE_SERIES, f.x.tolist(), strict=True))
+        C, dC, fh, fb = r.C.tolist(), f.dC.tolist(), r.f_hat.tolist(), r.f_bar.tolist()
+        flags = r.flags.tolist()
         for i, suf in enumerate(SERIES_SUFFIX):
-            s["C_" + suf] = float(r.C[i])
+            s["C_" + suf] = C[i]
             s["T_" + suf] = self._T[i]
-            s["dC_" + suf] = float(f.dC[i])
-            s["fhat_" + suf] = float(r.f_hat[i])
-            s["f_" + suf] = float(r.f_bar[i])
-            s["FA_" + suf] = float(r.flags[i])
+            s["dC_" + suf] = dC[i]
+            s["fhat_" + suf] = fh[i]
+            s["f_" + suf] = fb[i]
+            s["FA_" + suf] = float(flags[i])
         if r.mode == MODE_INIT:
             for suf in SERIES_SUFFIX:
                 s["D_" + suf] = 0.0
                 s["OFC_" + suf] = 0.0
             return []
         out: list[Verdict] = []
+        mode = MODE_NAMES[r.mode]
         for i, tr in enumerate(self._tracks):
-            d = tr.update(te, bool(r.flags[i]), float(r.f_hat[i]), float(r.f_bar[i]))
+            d = tr.update(te, flags[i], fh[i], fb[i])
             suf = SERIES_SUFFIX[i]
+            ofc = tr.ofc.active
             s["D_" + suf] = float(d)
-            s["OFC_" + suf] = float(tr.ofc.active)
-            est = tr.characterise() if d else {}
-            msg = short = ""
+            s["OFC_" + suf] = float(ofc)
             if d:
+                est = tr.characterise()
                 part, short = _fmt(i, est)
-                msg = (f"{SENSORS[i]} sensor fault, {part} (C={r.C[i]:.3g} > T={self._T[i]:.3g}"
-                       + (", oscillation" if tr.ofc.active else "") + ")")
-            out.append(Verdict(FAULTS[i], SENSORS[i], d, "critical", msg, short, est,
-                               {"C": float(r.C[i]), "T": self._T[i], "ofc": tr.ofc.active,
-                                "mode": MODE_NAMES[r.mode]}))
+                msg = (f"{SENSORS[i]} sensor fault, {part} (C={C[i]:.3g} > T={self._T[i]:.3g}"
+                       + (", oscillation" if ofc else "") + ")")
+                out.append(Verdict(FAULTS[i], SENSORS[i], True, "critical", msg, short, est,
+                                   {"C": C[i], "T": self._T[i], "ofc": ofc, "mode": mode}))
+            else:
+                out.append(Verdict(FAULTS[i], SENSORS[i], False, "critical",
+                                   evidence={"C": C[i], "T": self._T[i]}))
         return out
 
 
