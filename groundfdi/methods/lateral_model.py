@@ -100,7 +100,7 @@ def design_model(model: LateralModel, dt: float, n_delay: int, stuck: int | None
     Nominal (10): x_a = [x¹; x²; …; x^{n_d+1}], x¹ = [v, p, r, φ] the plant,
     x^{i+1}_{k+1} = x^i_k (x² takes [r, φ] = [0 I₂] x¹), y_{k+1} = x^{n_d+1}_{k+1}.
     Stuck (11): x_aF = [x_a; u(l)], x¹_{k+1} = A x¹_k + B(:,l) u(l) + B(:,j) u(j)_k,
-    u(l)_{k+1} = u(l)_k.
+    u(l)_{k+1} = u(l)_k. The plant part (A, B) is the ZOH discretisation of (17).
     """
     ad, bd = model.discrete(dt)
     n = 4 + 2 * n_delay + (0 if stuck is None else 1)

@@ -37,7 +37,17 @@ import numpy as np
 from scipy.linalg import solve_discrete_are
 from scipy.signal import bessel, zpk2ss
 
-from .lateral_model import LEFT, PHI, RIGHT, Actuator, DesignModel, LateralModel, P, design_model
+from .lateral_model import (
+    LEFT,
+    PHI,
+    RIGHT,
+    Actuator,
+    DesignModel,
+    LateralModel,
+    P,
+    delay_steps,
+    design_model,
+)
 
 DEG = 180.0 / math.pi
 
@@ -79,13 +89,10 @@ class KalmanBank:
 
         x̄ = A x̂ + B u(t−1)                      (prediction, Section 3.3)
         r_i = y(t) − C_i x̄_i                     (output residual / innovation)
-        e_p,i = p_meas(t) − p̄_i(t)              (roll-rate residual: p is not a
-                                                   measured output of (8), it is
-                                                   compared with the one-step
-                                                   prediction of the p state)
         x̂ = x̄ + K r
 
-    returns (e_p, r) with e_p of shape (N,) and r of shape (N, 2) = [r, φ] residuals.
+    returns (p̄, r): p̄ (N,) the predicted p states (p is not a measured output of
+    (8); ``MMAE`` forms its residual) and r (N, 2) the [r, φ] residuals.
     """
 
     def __init__(self, models: Sequence[DesignModel], gains: Sequence[np.ndarray]) -> None:
@@ -253,11 +260,20 @@ class MMAE:
     the residuals, converted to degrees, through the Bessel filters; RES (13);
     the evaluator (14). ``probabilities`` are [p_No, p_l, p_r]; ``stuck_position``
     the stuck filters' estimates of u(l) [rad].
+
+    Roll-rate residual. The model's p state is not delayed, while the measured
+    r, φ are n_d samples behind it (10): the model plant state at sample k
+    describes the aircraft at k + n_d. The paper compares p_meas(t+1) with the
+    one-step prediction p̄(t+1|t) ("the estimate should be delayed with one
+    step"); with ``p_alignment = "delay"`` (the default) the prediction is
+    instead delayed by n_d samples, so that p_meas(k) is compared with the
+    model's p for the same instant: e_p(k) = p_meas(k) − p̄(k − n_d | k − n_d − 1).
+    Without that, every roll manoeuvre leaves n_d·Δt·ṗ in all three residuals
+    (on the design model in closed loop, mean fault-free RES 4.2 → 0.7 deg²).
+    ``"one_step"`` keeps the paper's literal comparison.
     """
 
     def __init__(self, model: LateralModel, dt: float, settings: MMAESettings) -> None:
-        from .lateral_model import delay_steps
-
         self.dt = dt
         self.settings = s = settings
         self.n_delay = delay_steps(s.delay, dt)
@@ -312,8 +328,9 @@ class MMAE:
         for _ in range(self.p_lag + 1):
             self._pbar.append(np.full(len(self.models), p))
 
-    def step(self, cmd: np.ndarray, p: float, r: float, phi: float) -> np.ndarray:
-        """One sample; returns RES (3,). Updates ``probabilities`` if the gate opens."""
+    def step(self, cmd: np.ndarray, p: float, r: float, phi: float, evaluate: bool = True) -> np.ndarray:
+        """One sample; returns RES (3,). Updates ``probabilities`` if the gate opens
+        (and ``evaluate``: False during a warm-up after (re)initialisation)."""
         pbar, innov = self.bank.step(self.u_prev, np.array((r, phi)))
         self._pbar.append(pbar)
         e_p = p - self._pbar[0]
@@ -324,7 +341,7 @@ class MMAE:
         self.residuals = filt
         w = self.weights
         self.res = res_values(filt[:, 0], filt[:, 1], filt[:, 2], w)
-        self.updated = self.evaluator.update(self.res)
+        self.updated = self.evaluator.update(self.res) if evaluate else False
         # u(t) for the next prediction: the actuator position now, from the commands
         # held before this sample; then this sample's command drives the actuator.
         self.u_prev = self.actuator.x[0].copy()

@@ -1,0 +1,348 @@
+"""The ``elevons`` pipeline: stuck left / right elevon on a flying wing, by the MMAE
+(method C) of Venkataraman et al., with the parity-space baseline (method A) beside it
+(papers/venkataraman-elevon-fdi-comparison.txt; ``methods.mmae``, ``methods.parity``,
+``methods.lateral_model``).
+
+Per ATTITUDE sample (trigger ``roll``; p and r come in the same message) the pipeline
+takes the latest elevon commands δl, δr (SERVO_OUTPUT_RAW through the profile's PWM maps,
+radians) and runs
+
+- method C: the actuator-filtered commands drive the bank of three steady-state Kalman
+  filters (nominal (10), left stuck and right stuck (11)); the p, r, φ residuals go
+  through fifth-order Bessel filters; RES (13) feeds the posterior evaluator (14).
+  ``left_elevon_stuck`` / ``right_elevon_stuck`` are active while that model's
+  probability is above ``select_probability`` (0.5), with the stuck filter's estimate
+  of the position (``estimate.position_deg``);
+- method A: the roll-rate residual e_p of the open-loop model, |e_p| ≥ 12.5 °/s; it is
+  reported as its own fault ``elevon_parity`` (severity warning, sensor ``elevons``,
+  the residual in ``evidence``) so the two methods can be compared on one flight
+  without double alarms.
+
+Sample rate. The discretisation and the number of delay states (10) follow the measured
+ATTITUDE rate: the first ``rate_samples`` intervals are collected (no verdicts yet) and
+their median is the design Δt (92 Hz → 4 delay states, 46 Hz → 2). A running estimate of
+the interval is kept; when it moves by more than ``rate_tolerance`` the rate is measured
+again and the filters are rebuilt (the model probabilities are kept).
+
+Staleness. Commands older than ``max_command_age_s``, or an ATTITUDE gap longer than
+``max_gap_s``, make the pipeline stale (no verdicts). When the inputs return, the
+filters restart from the measurements and run ``warmup_s`` without updating the
+probabilities or giving verdicts; the probabilities themselves are kept across the gap
+(a stuck elevon does not free itself because the link dropped). A clock going backwards
+by more than ``max_gap_s`` is a reboot: everything restarts from the priors.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..events import Verdict
+from ..methods.lateral_model import LateralModel
+from ..methods.mmae import MMAE, MMAESettings
+from ..methods.parity import ParityRollRate
+from ..pipeline import Pipeline, register
+from ..profile.schema import param
+from ..signals import SignalState
+
+PAPER = "Venkataraman et al."
+DEG = math.pi / 180.0
+INPUTS = ("roll", "p", "r")
+COMMANDS = ("elevon_left", "elevon_right")
+
+
+def _matrix(name: str, v: list[list[float]], rows: int, cols: int) -> None:
+    if len(v) != rows or any(len(row) != cols for row in v):
+        raise ValueError(f"{name}: a {rows}x{cols} matrix (array of {rows} arrays of {cols})")
+
+
+@dataclass
+class ElevonsParams:
+    """Stuck-elevon diagnosis: MMAE (method C) and parity baseline (method A) of
+    Venkataraman et al. Angles in the tuning keys are in degrees as in the paper;
+    the model matrices are SI (radians)."""
+
+    a_lat: list[list[float]] = param(doc="A_lat of the lateral model (16), x = [v, p, r, phi]",
+                                     source=PAPER + " (16)")
+    b_lat: list[float] = param(doc="B_lat of (16), input the virtual aileron "
+                               "delta_a = (delta_r - delta_l)/2 [SI per rad]", source=PAPER + " (16)")
+    aileron_trim_deg: float = param(0.0, doc="virtual-aileron command of the wings-level trim "
+                                    "(subtracted before method A's open-loop model)", units="deg")
+    actuator_zeta: float = param(0.77, doc="elevon actuator damping zeta_a of G_a", lo=0.0,
+                                 source=PAPER + " 2.1")
+    actuator_omega: float = param(62.8, doc="elevon actuator natural frequency omega_a of G_a",
+                                  units="rad/s", lo=0.0, source=PAPER + " 2.1")
+    delay_s: float = param(0.05, doc="closed-loop delay tau_f (delay states n_d = floor(tau_f/dt))",
+                           units="s", lo=0.0, source=PAPER + " 2.1")
+    q_plant_std: list[float] = param([0.7, 2.0, 2.0, 2.0], doc="process noise std per sample on "
+                                     "[v, p, r, phi] (Q_N, Q_F diagonals) [m/s, deg/s, deg/s, deg]",
+                                     source=PAPER + " 3.3.2")
+    q_stuck: float = param(1e-6, doc="random-walk variance per sample of the stuck state (Q_F)",
+                           units="rad^2", lo=0.0, source=PAPER + " 3.3.2")
+    r_std_deg: list[float] = param([0.2, 0.2], doc="measurement noise std (R) of [r, phi] "
+                                   "[deg/s, deg]", source=PAPER + " 3.3.2")
+    p_alignment: str = param("delay", doc="roll-rate residual against the p prediction delayed by "
+                             "the delay states (delay) or the paper's one-step prediction (one_step)",
+                             choices=("delay", "one_step"))
+    bessel_order: int = param(5, doc="order of the MMAE residual Bessel filters", lo=1, hi=10,
+                              source=PAPER + " 3.3.2")
+    bessel_cutoff: float = param(5.0, doc="bandwidth (-3 dB) of the MMAE residual Bessel filters",
+                                 units="rad/s", lo=0.0, source=PAPER + " 3.3.2")
+    res_weights: list[float] = param([1.0, 0.0, 36.0], doc="diagonal of W in RES (13) over the "
+                                     "[p, r, phi] residuals in degrees", source=PAPER + " (13)")
+    gate: float = param(0.08, doc="RES gate of the evaluator (14)", units="deg^2", lo=0.0,
+                        source=PAPER + " 3.3.2")
+    gate_min_filters: int = param(2, doc="the evaluator updates when at least this many RES are "
+                                  "above the gate", lo=1, hi=3, source=PAPER + " 3.3.2")
+    gain: float = param(0.04, doc="exponent gain g of exp(-g RES) in (14)", units="1/deg^2", lo=0.0,
+                        source=PAPER + " (14)")
+    floor: float = param(0.01, doc="lower limit of every model probability", lo=0.0, hi=0.3,
+                         source=PAPER + " 3.3.2")
+    priors: list[float] = param([0.98, 0.01, 0.01], doc="initial probabilities [nominal, left, "
+                                "right]", source=PAPER + " 3.3.2")
+    select_probability: float = param(0.5, doc="a stuck model above this probability is selected",
+                                      lo=0.0, hi=1.0, source=PAPER + " 3.3.2")
+    parity: bool = param(True, doc="run method A beside the MMAE")
+    parity_bessel_order: int = param(5, doc="order of method A's residual filter R_A", lo=1, hi=10,
+                                     source=PAPER + " 3.1")
+    parity_bessel_cutoff: float = param(2.0, doc="bandwidth of R_A", units="rad/s", lo=0.0,
+                                        source=PAPER + " 3.1")
+    parity_threshold: float = param(12.5, doc="method A threshold T_A on |e_p|", units="deg/s",
+                                    lo=0.0, source=PAPER + " 3.1")
+    position_limits_deg: list[float] = param([-30.0, 20.0], doc="elevon position limits "
+                                             "[min, max] in method A's actuator model", units="deg",
+                                             source=PAPER + " 2.1")
+    rate_limit_deg_s: float = param(338.0, doc="elevon rate limit in method A's actuator model",
+                                    units="deg/s", lo=0.0, source=PAPER + " 3.1")
+    rate_samples: int = param(46, doc="ATTITUDE intervals whose median sets the design rate",
+                              lo=3)
+    rate_tolerance: float = param(0.2, doc="relative change of the running sample interval that "
+                                  "rebuilds the filters", lo=0.01)
+    max_gap_s: float = param(0.5, doc="ATTITUDE gap after which the filters restart", units="s",
+                             lo=0.01)
+    max_command_age_s: float = param(0.5, doc="elevon commands older than this make the pipeline "
+                                     "stale", units="s", lo=0.01)
+    warmup_s: float = param(1.0, doc="after a (re)start: filters run, no probability update, no "
+                            "verdicts", units="s", lo=0.0)
+
+    def validate(self) -> None:
+        _matrix("a_lat", self.a_lat, 4, 4)
+        if len(self.b_lat) != 4:
+            raise ValueError("b_lat: 4 values")
+        for name, n in (("q_plant_std", 4), ("r_std_deg", 2), ("res_weights", 3), ("priors", 3),
+                        ("position_limits_deg", 2)):
+            if len(getattr(self, name)) != n:
+                raise ValueError(f"{name}: {n} values")
+        if abs(sum(self.priors) - 1.0) > 1e-6 or min(self.priors) <= 0.0:
+            raise ValueError("priors: positive and summing to 1")
+        if min(self.priors) < self.floor:
+            raise ValueError("priors: none below the floor")
+        lo, hi = self.position_limits_deg
+        if not lo < hi:
+            raise ValueError("position_limits_deg: [min, max] with min < max")
+
+    def settings(self) -> MMAESettings:
+        """The MMAE's numbers in its units (SI for the filters)."""
+        qs = self.q_plant_std
+        return MMAESettings(
+            q_plant=[qs[0] ** 2, (qs[1] * DEG) ** 2, (qs[2] * DEG) ** 2, (qs[3] * DEG) ** 2],
+            q_stuck=self.q_stuck,
+            r_meas=[(s * DEG) ** 2 for s in self.r_std_deg],
+            delay=self.delay_s,
+            actuator_zeta=self.actuator_zeta,
+            actuator_omega=self.actuator_omega,
+            bessel_order=self.bessel_order,
+            bessel_cutoff=self.bessel_cutoff,
+            weights=list(self.res_weights),
+            gate=self.gate,
+            gain=self.gain,
+            min_above=self.gate_min_filters,
+            floor=self.floor,
+            priors=list(self.priors),
+            p_alignment=self.p_alignment,
+        )
+
+
+@dataclass
+class _Clock:
+    """Sample-interval bookkeeping: the initial median and the running estimate."""
+
+    intervals: list[float] = field(default_factory=list)
+    dt: float = 0.0  # design interval (0 = still measuring)
+    running: float = 0.0
+
+
+@register
+class ElevonsPipeline(Pipeline):
+    name = "elevons"
+    triggers = ("roll",)
+    params_type = ElevonsParams
+    thresholds = {
+        "prob_left": "select_probability",
+        "prob_right": "select_probability",
+        "res_nominal": "res_gate",
+        "res_left": "res_gate",
+        "res_right": "res_gate",
+        "parity_residual": "parity_threshold",
+    }
+
+    @staticmethod
+    def check_profile(params: ElevonsParams, profile: Any) -> None:
+        tm = profile.telemetry
+        missing = [n for n in COMMANDS if getattr(tm, n, None) is None]
+        if missing:
+            raise ValueError(f"needs the PWM maps telemetry.{' and telemetry.'.join(missing)}")
+        a = np.asarray(params.a_lat, float)
+        if not np.all(np.isfinite(a)) or np.any(np.linalg.eigvals(a).real >= 0.0):
+            raise ValueError("a_lat must be a stable (Hurwitz) lateral model for method A's "
+                             "open-loop prediction")
+
+    def __init__(self, params: ElevonsParams, profile: Any) -> None:
+        super().__init__(params, profile)
+        self.model = LateralModel.from_aileron(params.a_lat, params.b_lat)
+        self.settings = params.settings()
+        self.mmae: MMAE | None = None
+        self.parity: ParityRollRate | None = None
+        self.clock = _Clock()
+        self.last_t: float | None = None
+        self.warm_until = math.inf
+        self.need_init = True
+        self.rebuilds = 0
+        self.probabilities = np.array(params.priors, float)
+        self.series = {"select_probability": params.select_probability, "res_gate": params.gate,
+                       "parity_threshold": params.parity_threshold}
+
+    @property
+    def required(self) -> tuple[str, ...]:
+        return INPUTS + COMMANDS
+
+    # -- timing -------------------------------------------------------------------------
+
+    def _build(self, dt: float) -> None:
+        p = self.params
+        if self.mmae is not None:
+            self.probabilities = self.mmae.probabilities.copy()
+        self.mmae = MMAE(self.model, dt, self.settings)
+        self.mmae.evaluator.p = self.probabilities.copy()
+        self.parity = None
+        if p.parity:
+            lo, hi = p.position_limits_deg
+            self.parity = ParityRollRate(
+                np.asarray(p.a_lat, float), np.asarray(p.b_lat, float), dt,
+                actuator_zeta=p.actuator_zeta, actuator_omega=p.actuator_omega, delay=p.delay_s,
+                position_limits=(lo * DEG, hi * DEG), rate_limit=p.rate_limit_deg_s * DEG,
+                bessel_order=p.parity_bessel_order, bessel_cutoff=p.parity_bessel_cutoff,
+                threshold=p.parity_threshold, aileron_trim=p.aileron_trim_deg * DEG)
+        self.clock.dt = dt
+        self.clock.running = dt
+        self.need_init = True
+
+    def _track_rate(self, interval: float) -> None:
+        """Collect intervals until the design rate is known; afterwards follow the
+        running interval and re-measure when it drifts away."""
+        c = self.clock
+        if interval <= 0.0 or interval > self.params.max_gap_s:
+            return
+        if c.dt == 0.0:
+            c.intervals.append(interval)
+            if len(c.intervals) >= self.params.rate_samples:
+                self._build(float(np.median(c.intervals)))
+                c.intervals.clear()
+            return
+        c.running += 0.02 * (interval - c.running)
+        if abs(c.running / c.dt - 1.0) > self.params.rate_tolerance:
+            self.rebuilds += 1
+            if self.mmae is not None:
+                self.probabilities = self.mmae.probabilities.copy()
+            c.dt = 0.0
+            c.intervals.clear()
+
+    def _stale(self, reason: str) -> list[Verdict]:
+        self.stale = True
+        self.stale_reason = reason
+        self.need_init = True
+        return []
+
+    # -- step ---------------------------------------------------------------------------
+
+    def step(self, t: float, sig: SignalState) -> list[Verdict]:
+        p = self.params
+        last = self.last_t
+        if last is not None and t <= last:
+            if t < last - p.max_gap_s:  # clock went backwards: reboot
+                self.reset()
+                return self.step(t, sig)
+            return []  # duplicate or out of order
+        self.last_t = t
+        gap = math.inf if last is None else t - last
+        if last is not None:
+            self._track_rate(gap)
+        if not sig.fresh(INPUTS, t, p.max_gap_s):
+            return self._stale("no ATTITUDE roll / rates")
+        if not sig.fresh(COMMANDS, t, p.max_command_age_s):
+            return self._stale("elevon commands (SERVO_OUTPUT_RAW) missing or old")
+        if gap > p.max_gap_s and last is not None:
+            self.need_init = True
+        self.stale = False
+        self.stale_reason = ""
+        if self.clock.dt == 0.0 or self.mmae is None:
+            return []  # measuring the sample rate
+        val = sig.value
+        cmd = np.array((val["elevon_left"], val["elevon_right"]))
+        roll, rate_p, rate_r = val["roll"], val["p"], val["r"]
+        if self.need_init:
+            self.mmae.initialise(cmd, rate_p, rate_r, roll)
+            if self.parity is not None:
+                self.parity.initialise(cmd, rate_p, rate_r, roll)
+            self.need_init = False
+            self.warm_until = t + p.warmup_s
+        warm = t >= self.warm_until
+        res = self.mmae.step(cmd, rate_p, rate_r, roll, evaluate=warm)
+        e_a = self.parity.step(cmd, rate_p) if self.parity is not None else math.nan
+        prob = self.mmae.probabilities
+        stuck_l, stuck_r = self.mmae.stuck_position
+        s = self.series
+        s["prob_nominal"], s["prob_left"], s["prob_right"] = (float(x) for x in prob)
+        s["res_nominal"], s["res_left"], s["res_right"] = (float(x) for x in res)
+        s["stuck_left_deg"] = stuck_l / DEG
+        s["stuck_right_deg"] = stuck_r / DEG
+        s["parity_residual"] = e_a
+        s["delay_states"] = float(self.mmae.n_delay)
+        s["rate_hz"] = 1.0 / self.clock.dt
+        if not warm:
+            return []
+        return self._verdicts(prob, res, stuck_l / DEG, stuck_r / DEG, e_a)
+
+    def _verdicts(self, prob: np.ndarray, res: np.ndarray, pos_l: float, pos_r: float,
+                  e_a: float) -> list[Verdict]:
+        sel = self.params.select_probability
+        evidence = {"p_nominal": float(prob[0]), "p_left": float(prob[1]), "p_right": float(prob[2]),
+                    "res_nominal": float(res[0]), "res_left": float(res[1]),
+                    "res_right": float(res[2])}
+        out = []
+        for side, fault, sensor, p_i, pos in (("left", "left_elevon_stuck", "elevon_left", prob[1], pos_l),
+                                              ("right", "right_elevon_stuck", "elevon_right", prob[2],
+                                               pos_r)):
+            active = bool(p_i > sel)
+            out.append(Verdict(
+                fault, sensor, active, "critical",
+                f"{side} elevon stuck at {pos:+.1f} deg (MMAE p={p_i:.2f})" if active else "",
+                f"{side[0].upper()} ELEVON STUCK {pos:+.1f}deg" if active else "",
+                {"position_deg": round(pos, 2)} if active else {},
+                dict(evidence, probability=float(p_i)),
+            ))
+        if self.parity is not None:
+            active = self.parity.active
+            thr = self.params.parity_threshold
+            out.append(Verdict(
+                "elevon_parity", "elevons", active, "warning",
+                f"elevon roll-rate residual {e_a:+.1f} deg/s beyond {thr:.1f} (method A)" if active else "",
+                f"ELEVON PARITY {e_a:+.0f}dps" if active else "",
+                {},
+                {"residual_deg_s": float(e_a), "threshold_deg_s": thr,
+                 "predicted_p_deg_s": self.parity.predicted_p / DEG},
+            ))
+        return out
