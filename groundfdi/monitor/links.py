@@ -24,6 +24,7 @@ router.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import hashlib
 import ipaddress
 import socket
@@ -40,7 +41,8 @@ Address = Any  # a (host, port) tuple for UDP, None for stream links
 #: called for every accepted message: (link, sender address, message, receive unix time)
 MessageHandler = Callable[["Link", Address, Any, float], None]
 
-_MAGIC = (0xFD, 0xFE)
+UDP_RCVBUF = 4 << 20  # bytes asked for (the kernel caps it at net.core.rmem_max)
+DRAIN_MAX = 1024  # datagrams read per wake-up of a UDP link before the loop runs other work
 _SIGNING_EPOCH = 1_420_070_400  # 2015-01-01, the MAVLink 2 signing timestamp epoch
 
 
@@ -130,19 +132,17 @@ class Link:
     async def open(self) -> None:
         loop = asyncio.get_running_loop()
         if self.kind == "udpin":
-            self._transport, _ = await loop.create_datagram_endpoint(
-                lambda: _UdpProtocol(self), local_addr=(self.host, self.port))
+            self._transport = _UdpSocket(self, loop, (self.host, self.port))
         elif self.kind == "udpout":
             local = "127.0.0.1" if is_loopback(self.host) else "0.0.0.0"
-            self._transport, _ = await loop.create_datagram_endpoint(
-                lambda: _UdpProtocol(self), local_addr=(local, 0), remote_addr=(self.host, self.port))
+            self._transport = _UdpSocket(self, loop, (local, 0), remote=(self.host, self.port))
         elif self.kind == "tcp":
             reader, self._writer = await asyncio.open_connection(self.host, self.port)
             self._tasks.append(asyncio.create_task(self._read_stream(reader)))
         else:
             self._open_serial(loop)
         if self._transport is not None:
-            self.local_address = self._transport.get_extra_info("sockname")
+            self.local_address = self._transport.sockname
 
     def _open_serial(self, loop: asyncio.AbstractEventLoop) -> None:
         from pymavlink import mavutil
@@ -196,6 +196,10 @@ class Link:
         if start:
             c.junk += 1
             data = data[start:]
+        flen = _frame_len(data)
+        if flen <= 0 or flen > len(data):  # bad incompat flags, or a torn frame: junk, cheaply
+            c.junk += 1
+            return
         self._parse(data, addr, recv_t)
         p = self.parser
         if len(p.buf) - p.buf_index:
@@ -287,19 +291,55 @@ class Link:
         return self.url
 
 
-class _UdpProtocol(asyncio.DatagramProtocol):
-    def __init__(self, link: Link) -> None:
+class _UdpSocket:
+    """A non-blocking UDP socket read by a loop reader that drains up to ``DRAIN_MAX``
+    datagrams per wake-up (half the per-datagram cost of an asyncio datagram transport,
+    which does one ``recvfrom`` per selector round)."""
+
+    def __init__(self, link: Link, loop: asyncio.AbstractEventLoop, local: tuple[str, int],
+                 remote: tuple[str, int] | None = None) -> None:
         self.link = link
-
-    def datagram_received(self, data: bytes, addr: Address) -> None:
-        link = self.link
+        self.loop = loop
+        self.remote = remote
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setblocking(False)
+        with contextlib.suppress(OSError):  # room for bursts (a radio catching up, a flood)
+            self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, UDP_RCVBUF)
         try:
-            link.feed_datagram(data, addr, link.clock())
-        except Exception:  # a bug downstream must not stop the transport reading
-            link.counters.junk += 1
+            self.sock.bind(local)
+        except OSError:
+            self.sock.close()
+            raise
+        self.sockname = self.sock.getsockname()
+        loop.add_reader(self.sock.fileno(), self._drain)
 
-    def error_received(self, exc: Exception) -> None:  # ICMP port unreachable on udpout etc.
-        self.link.counters.send_errors += 1
+    def _drain(self) -> None:
+        link = self.link
+        recv = self.sock.recvfrom
+        clock = link.clock
+        for _ in range(DRAIN_MAX):
+            try:
+                data, addr = recv(65536)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:  # ICMP port unreachable from a udpout peer that is not up yet
+                link.counters.send_errors += 1
+                return
+            try:
+                link.feed_datagram(data, addr, clock())
+            except Exception:  # a bug downstream must not stop the link reading
+                link.counters.junk += 1
+
+    def sendto(self, data: bytes, addr: Address = None) -> None:
+        try:
+            self.sock.sendto(data, addr or self.remote)
+        except (BlockingIOError, InterruptedError):
+            self.link.counters.send_errors += 1
+
+    def close(self) -> None:
+        with contextlib.suppress(Exception):
+            self.loop.remove_reader(self.sock.fileno())
+        self.sock.close()
 
 
 class UdpOut:
@@ -376,6 +416,19 @@ def _first_magic(data: bytes) -> int:
     if b < 0:
         return a
     return min(a, b)
+
+
+def _frame_len(data: bytes) -> int:
+    """Length of the frame at the start of ``data`` from its header (0: not a frame)."""
+    n = len(data)
+    if data[0] == 0xFD:
+        if n < 3 or data[2] & ~mavlink2.MAVLINK_IFLAG_SIGNED:
+            return 0
+        return 12 + data[1] + (mavlink2.MAVLINK_SIGNATURE_BLOCK_LEN if data[2] & mavlink2.MAVLINK_IFLAG_SIGNED
+                               else 0)
+    if n < 2:
+        return 0
+    return 8 + data[1]
 
 
 def _is_signed(buf: Any) -> bool:

@@ -1,0 +1,124 @@
+"""A flood of random junk and malformed MAVLink on the monitor's UDP port, interleaved with
+a real aircraft: no crash, the aircraft's alarms unchanged, the junk counted."""
+
+from __future__ import annotations
+
+import asyncio
+import random
+import struct
+import subprocess
+import sys
+from pathlib import Path
+
+from flightgen import Flight, write_flight
+from test_monitor import faults, health_only_config, records, with_monitor
+
+from groundfdi.monitor.daemon import Monitor
+from groundfdi.monitor.demo import UdpStreamer
+from groundfdi.replay import replay
+from groundfdi.sinks import read_jsonl
+
+N_JUNK = 100_000
+FLOOD_S = 3.0  # the flood is spread over the real flight (0: one blast as fast as the loopback takes it)
+FLOODER = """
+import socket, struct, sys, time
+data = open(sys.argv[1], "rb").read()
+pool, i = [], 0
+while i < len(data):
+    n = struct.unpack_from("<H", data, i)[0]
+    pool.append(data[i + 2:i + 2 + n])
+    i += 2 + n
+port, total, spread = int(sys.argv[2]), int(sys.argv[3]), float(sys.argv[4])
+s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+t0 = time.monotonic()
+k = 0
+while k < total:
+    try:
+        s.sendto(pool[k % len(pool)], ("127.0.0.1", port))
+    except OSError:  # ENOBUFS: the loopback is full
+        time.sleep(0.0005)
+        continue
+    k += 1
+    if spread and k % 500 == 0:
+        ahead = t0 + spread * k / total - time.monotonic()
+        if ahead > 0:
+            time.sleep(ahead)
+open(sys.argv[5], "w").write(str(k))
+"""
+
+
+def junk_pool(real: list[bytes], seed: int = 7) -> list[bytes]:
+    """Random bytes, and malformed MAVLink: bad CRC, wrong length, truncated, bad
+    incompat flags, unknown message ids, MAVLink 1 garbage, a real frame with junk around."""
+    rng = random.Random(seed)
+    pool: list[bytes] = []
+    for _ in range(400):
+        pool.append(bytes(rng.getrandbits(8) for _ in range(rng.randint(1, 280))))
+    for f in rng.sample(real, 200):
+        b = bytearray(f)
+        b[rng.randrange(10, len(b))] ^= 0xFF  # corrupt payload or CRC
+        pool.append(bytes(b))
+        pool.append(bytes(f[: rng.randint(1, len(f) - 1)]))  # truncated
+        bad = bytearray(f)
+        bad[1] = (bad[1] + rng.randint(1, 50)) & 0xFF  # wrong payload length
+        pool.append(bytes(bad))
+        flags = bytearray(f)
+        flags[2] |= 0x02  # an incompat flag nobody knows
+        pool.append(bytes(flags))
+    for _ in range(100):
+        msgid = rng.randint(60_000, 0xFFFFFF)  # unknown message id, MAVLink 2
+        payload = bytes(rng.getrandbits(8) for _ in range(rng.randint(0, 40)))
+        hdr = struct.pack("<BBBBBBBHB", 0xFD, len(payload), 0, 0, 0, rng.randint(1, 255), 1, msgid & 0xFFFF,
+                          msgid >> 16)
+        pool.append(hdr + payload + b"\x00\x00")
+        pool.append(bytes([0xFE, rng.randint(0, 255)]) + bytes(rng.getrandbits(8) for _ in range(20)))
+    return pool
+
+
+def test_junk_flood_interleaved_with_a_real_aircraft(tmp_path: Path) -> None:
+    log = write_flight(tmp_path / "frozen.tlog", Flight(duration=14.0, freeze_airspeed_at=4.0,
+                                                       gcs_statustext=False))
+    recs = records(log)
+    pool = junk_pool([b for _t, b in recs])
+    cfg = health_only_config(tmp_path)
+    mon = Monitor(cfg, ["udpin:127.0.0.1:0"], [], tmp_path / "a.jsonl")
+    sim: dict[str, UdpStreamer] = {}
+    pool_file = tmp_path / "junk.bin"
+    pool_file.write_bytes(b"".join(struct.pack("<H", len(j)) + j for j in pool))
+    result = tmp_path / "sent.txt"
+
+    async def body() -> None:
+        port = mon.links[0].local_address[1]
+        # the flood comes from its own process (an attacker or a broken radio does not share our GIL)
+        proc = subprocess.Popen([sys.executable, "-c", FLOODER, str(pool_file), str(port), str(N_JUNK),
+                                 str(FLOOD_S), str(result)])
+        sim["s"] = UdpStreamer(recs, ("127.0.0.1", port), speed=4.0)
+        try:
+            await sim["s"].run()
+            for _ in range(300):  # the flood ends by itself; bounded wait
+                if proc.poll() is not None:
+                    break
+                await asyncio.sleep(0.05)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+            proc.wait(timeout=5)
+        await asyncio.sleep(0.5)  # let the monitor drain its socket
+
+    asyncio.run(with_monitor(mon, body))
+    c = mon.links[0].counters
+    assert int(result.read_text()) == N_JUNK
+    real = c.by_sysid.get(1, 0)
+    received_junk = c.datagrams - real
+    assert received_junk > 0.5 * N_JUNK  # most of the flood reached the monitor
+    # every junk datagram the monitor got is counted as junk or an unknown message, and none
+    # created an aircraft or reached a pipeline
+    assert c.junk + c.unknown_msgid >= received_junk and c.messages == real
+    assert sorted(mon.router.aircraft) == [1]
+    assert real >= 0.9 * len(recs)  # the kernel may drop a few under the load; the alarms must not change
+    # the aircraft's alarms are those of the same flight replayed without any junk
+    ev = read_jsonl(tmp_path / "a.jsonl")
+    ref = replay(log, config=cfg).events
+    assert faults(ev) == faults(ref) and faults(ev)
+    assert mon.stats.handle_errors == 0
+
