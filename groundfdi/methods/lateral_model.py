@@ -136,6 +136,7 @@ class Actuator:
         b = np.array([[0.0], [omega * omega]])
         self.ad, bd = zoh(a, b, dt)
         self.bd = bd[:, 0]
+        self._bd_col = bd
         self.x = np.zeros((2, channels))
 
     def reset(self, u: np.ndarray) -> None:
@@ -144,7 +145,7 @@ class Actuator:
         self.x[1, :] = 0.0
 
     def step(self, u: np.ndarray) -> np.ndarray:
-        self.x = self.ad @ self.x + np.outer(self.bd, u)
+        self.x = self.ad @ self.x + self._bd_col * u
         return self.x[0]
 
 

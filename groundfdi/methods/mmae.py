@@ -113,6 +113,23 @@ class KalmanBank:
         self.p_index = self.offsets + P
         self.sizes = sizes
         self.x = np.zeros(n)
+        # One matrix for the whole step, z = [x̂; u; y] -> [x̂⁺; p̄; r]:
+        #   x̂⁺ = (I − KC)(A x̂ + B u) + K T y,  p̄ = (A x̂ + B u)_p,  r = T y − C (A x̂ + B u)
+        # with T stacking y once per filter.
+        tile = np.tile(np.eye(2), (len(models), 1))
+        ikc = np.eye(n) - self.k @ self.c
+        nf = len(models)
+        g = np.zeros((n + 3 * nf, n + 4))
+        g[:n, :n] = ikc @ self.a
+        g[:n, n : n + 2] = ikc @ self.b
+        g[:n, n + 2 :] = self.k @ tile
+        g[n : n + nf, :n] = self.a[self.p_index]
+        g[n : n + nf, n : n + 2] = self.b[self.p_index]
+        g[n + nf :, :n] = -self.c @ self.a
+        g[n + nf :, n : n + 2] = -self.c @ self.b
+        g[n + nf :, n + 2 :] = tile
+        self._g = g
+        self._z = np.zeros(n + 4)
 
     def state(self, i: int) -> np.ndarray:
         """State estimate x̂_i of filter i (a view)."""
@@ -120,6 +137,18 @@ class KalmanBank:
 
     def step(self, u_prev: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Predict and update; returns (p̄, r) with p̄ (N,) the predicted p states."""
+        n = self.x.shape[0]
+        z = self._z
+        z[:n] = self.x
+        z[n : n + 2] = u_prev
+        z[n + 2 :] = y
+        out = self._g @ z
+        self.x = out[:n]
+        nf = self.n_filters
+        return out[n : n + nf], out[n + nf :].reshape(nf, 2)
+
+    def step_reference(self, u_prev: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``step`` written out as the filter equations (for tests)."""
         xbar = self.a @ self.x + self.b @ u_prev
         innov = np.tile(y, self.n_filters) - self.c @ xbar
         self.x = xbar + self.k @ innov
@@ -146,6 +175,7 @@ class LowPassBank:
         f, g, h, j = zpk2ss(z, p, k)
         self.f = f
         self.g = g[:, 0]
+        self._g_col = g[:, :1]
         self.h = h[0]
         self.j = float(j[0, 0])
         self.z = np.zeros((order, channels))
@@ -158,7 +188,7 @@ class LowPassBank:
 
     def step(self, u: np.ndarray) -> np.ndarray:
         y = self.h @ self.z + self.j * u
-        self.z = self.f @ self.z + np.outer(self.g, u)
+        self.z = self.f @ self.z + self._g_col * u
         return y
 
 
@@ -205,10 +235,18 @@ class PosteriorEvaluator:
 
     def update(self, res: np.ndarray) -> bool:
         """Apply (14) to ``res`` if the gate opens; return whether it did."""
-        if int(np.count_nonzero(res > self.gate)) < self.min_above:
+        r = res.tolist()
+        gate = self.gate
+        if sum(1 for x in r if x > gate) < self.min_above:
             return False
-        w = np.exp(-self.gain * (res - res.min())) * self.p
-        self.p = apply_floor(w / w.sum(), self.floor)
+        lo = min(r)
+        g = self.gain
+        w = [math.exp(-g * (x - lo)) * pi for x, pi in zip(r, self.p.tolist(), strict=True)]
+        total = sum(w)
+        p = np.array([x / total for x in w])
+        if p.min() < self.floor:
+            p = apply_floor(p, self.floor)
+        self.p = p
         return True
 
 
@@ -287,16 +325,70 @@ class MMAE:
             self.filters.append(steady_state_gain(m.a, m.c, q, np.diag(s.r_meas)))
         self.bank = KalmanBank(self.models, [f.k for f in self.filters])
         self.actuator = Actuator(s.actuator_zeta, s.actuator_omega, dt)
+        nf = len(self.models)
         # channels: 3 filters x [p, r, φ] residuals
-        self.lowpass = LowPassBank(s.bessel_order, s.bessel_cutoff, 1.0 / dt, 3 * len(self.models))
+        self.lowpass = LowPassBank(s.bessel_order, s.bessel_cutoff, 1.0 / dt, 3 * nf)
         self.evaluator = PosteriorEvaluator(s.priors, s.gain, s.gate, s.min_above, s.floor)
         self.weights = np.asarray(s.weights, float)
         self.p_lag = self.n_delay if s.p_alignment == "delay" else 0
         self._pbar: deque[np.ndarray] = deque(maxlen=self.p_lag + 1)
-        self.u_prev = np.zeros(2)
-        self.res = np.zeros(len(self.models))
-        self.residuals = np.zeros((len(self.models), 3))
+        self.res = np.zeros(nf)
+        self.residuals = np.zeros((nf, 3))
         self.updated = False
+        self._build_step_matrix()
+
+    def _build_step_matrix(self) -> None:
+        """Fuse the actuator and the bank into one matrix over
+        z = [x̂ (n); a (4) = [δl, δ̇l, δr, δ̇r] actuator states; cmd (2); y (2)]:
+
+            u = [δl, δr] = S a                       (position now: the model input)
+            x̄ = A x̂ + B S a,   x̂⁺ = (I − KC) x̄ + K T y,   a⁺ = A_G a + B_G cmd
+            p̄ = x̄_p · 180/π,    r = (T y − C x̄) · 180/π
+
+        so one product gives the next state and the residual inputs in degrees.
+        ``KalmanBank.step_reference`` and ``Actuator.step`` are the same equations
+        one by one (tested equal)."""
+        bank, act = self.bank, self.actuator
+        n, nf = bank.x.shape[0], bank.n_filters
+        sel = np.zeros((2, 4))
+        sel[0, 0] = sel[1, 2] = 1.0
+        a_g = np.zeros((4, 4))
+        a_g[:2, :2] = act.ad
+        a_g[2:, 2:] = act.ad
+        b_g = np.zeros((4, 2))
+        b_g[:2, 0] = act.bd
+        b_g[2:, 1] = act.bd
+        tile = np.tile(np.eye(2), (nf, 1))
+        ikc = np.eye(n) - bank.k @ bank.c
+        bs = bank.b @ sel
+        m = np.zeros((n + 4 + 3 * nf, n + 8))
+        xs, acs, cs, ys = slice(0, n), slice(n, n + 4), slice(n + 4, n + 6), slice(n + 6, n + 8)
+        m[xs, xs] = ikc @ bank.a
+        m[xs, acs] = ikc @ bs
+        m[xs, ys] = bank.k @ tile
+        m[acs, acs] = a_g
+        m[acs, cs] = b_g
+        rp = slice(n + 4, n + 4 + nf)
+        m[rp, xs] = bank.a[bank.p_index] * DEG
+        m[rp, acs] = bs[bank.p_index] * DEG
+        # residual rows ordered [r of each filter, then φ of each filter]
+        order_rows = np.r_[0 : 2 * nf : 2, 1 : 2 * nf : 2]
+        ri = slice(n + 4 + nf, n + 4 + 3 * nf)
+        m[ri, xs] = (-bank.c @ bank.a * DEG)[order_rows]
+        m[ri, acs] = (-bank.c @ bs * DEG)[order_rows]
+        m[ri, ys] = (tile * DEG)[order_rows]
+        self._m = m
+        self._z = np.zeros(n + 8)
+        self._n = n
+        lp = self.lowpass
+        order = lp.f.shape[0]
+        # Bessel step as one product over Zu = [z (order rows); u (1 row)]: [y; z⁺]
+        self._lp_m = np.zeros((order + 1, order + 1))
+        self._lp_m[0, :order] = lp.h
+        self._lp_m[0, order] = lp.j
+        self._lp_m[1:, :order] = lp.f
+        self._lp_m[1:, order] = lp.g
+        self._lp_z = np.zeros((order + 1, lp.z.shape[1]))
 
     @property
     def probabilities(self) -> np.ndarray:
@@ -305,45 +397,65 @@ class MMAE:
     @property
     def stuck_position(self) -> tuple[float, float]:
         """Estimated stuck positions [rad] of the left- and right-stuck filters."""
-        return float(self.bank.state(1)[-1]), float(self.bank.state(2)[-1])
+        x = self._z
+        off = self.bank.offsets
+        sizes = self.bank.sizes
+        return float(x[off[1] + sizes[1] - 1]), float(x[off[2] + sizes[2] - 1])
+
+    def state(self, i: int) -> np.ndarray:
+        """State estimate of filter i (a view)."""
+        off = self.bank.offsets[i]
+        return self._z[off : off + self.bank.sizes[i]]
 
     def initialise(self, cmd: np.ndarray, p: float, r: float, phi: float) -> None:
         """Start all filters from the measurements (v = 0, delay chains filled with
         the current [r, φ], stuck states at the commanded positions), the
         actuator at rest at ``cmd`` and the Bessel filters at zero residual.
         The probabilities are kept (``evaluator.reset()`` restarts them)."""
-        self.actuator.reset(cmd)
-        self.u_prev = np.array(cmd, float)
+        z = self._z
+        z[:] = 0.0
         for i, m in enumerate(self.models):
-            x = self.bank.state(i)
-            x[:] = 0.0
+            x = self.state(i)
             x[P], x[P + 1], x[PHI] = p, r, phi
             for d in range(m.n_delay):
                 x[4 + 2 * d] = r
                 x[5 + 2 * d] = phi
             if m.stuck is not None:
                 x[-1] = cmd[m.stuck]
-        self.lowpass.reset(0.0)
+        n = self._n
+        z[n] = cmd[0]
+        z[n + 2] = cmd[1]
+        self._lp_z[:] = 0.0
         self._pbar.clear()
         for _ in range(self.p_lag + 1):
-            self._pbar.append(np.full(len(self.models), p))
+            self._pbar.append(np.full(len(self.models), p * DEG))
 
     def step(self, cmd: np.ndarray, p: float, r: float, phi: float, evaluate: bool = True) -> np.ndarray:
         """One sample; returns RES (3,). Updates ``probabilities`` if the gate opens
-        (and ``evaluate``: False during a warm-up after (re)initialisation)."""
-        pbar, innov = self.bank.step(self.u_prev, np.array((r, phi)))
-        self._pbar.append(pbar)
-        e_p = p - self._pbar[0]
-        raw = np.empty((len(self.models), 3))
-        raw[:, 0] = e_p
-        raw[:, 1:] = innov
-        filt = self.lowpass.step(raw.reshape(-1) * DEG).reshape(raw.shape)
-        self.residuals = filt
-        w = self.weights
-        self.res = res_values(filt[:, 0], filt[:, 1], filt[:, 2], w)
+        (and ``evaluate``: False during a warm-up after (re)initialisation).
+
+        The model input over the next interval is the actuator position now, from
+        the commands held before this sample; this sample's command then drives the
+        actuator."""
+        n = self._n
+        z = self._z
+        z[n + 4] = cmd[0]
+        z[n + 5] = cmd[1]
+        z[n + 6] = r
+        z[n + 7] = phi
+        out = self._m @ z
+        z[: n + 4] = out[: n + 4]
+        nf = len(self.models)
+        self._pbar.append(out[n + 4 : n + 4 + nf])
+        lz = self._lp_z
+        order = lz.shape[0] - 1
+        u = lz[order]  # channels [e_p of each filter, e_r …, e_φ …] in degrees
+        u[:nf] = p * DEG - self._pbar[0]
+        u[nf:] = out[n + 4 + nf :]
+        lout = self._lp_m @ lz
+        lz[:order] = lout[1:]
+        filt = lout[0].reshape(3, nf)
+        self.residuals = filt.T
+        self.res = self.weights @ (filt * filt)
         self.updated = self.evaluator.update(self.res) if evaluate else False
-        # u(t) for the next prediction: the actuator position now, from the commands
-        # held before this sample; then this sample's command drives the actuator.
-        self.u_prev = self.actuator.x[0].copy()
-        self.actuator.step(np.asarray(cmd, float))
         return self.res

@@ -64,34 +64,72 @@ class ParityRollRate:
         self.x = np.zeros(4)
         self.act = np.zeros((2, 2))  # [position; rate] x [left, right]
         self.limited = np.zeros(2)  # rate-limited command
-        self.fifo: deque[np.ndarray] = deque()
+        self.fifo: deque[tuple[float, float]] = deque()
         self.residual = 0.0
         self.raw = 0.0
+        self._act_ad = self.act_ad.tolist()
+        self._act_bd = self.act_bd.tolist()
+        lp = self.lowpass
+        order = lp.f.shape[0]
+        # Bessel step as one product over [z; u] -> [y; z⁺] (one channel)
+        self._lp_m = np.zeros((order + 1, order + 1))
+        self._lp_m[0, :order] = lp.h
+        self._lp_m[0, order] = lp.j
+        self._lp_m[1:, :order] = lp.f
+        self._lp_m[1:, order] = lp.g
+        self._lp = np.zeros((order + 1, 1))
 
     def initialise(self, cmd: np.ndarray, p: float, r: float, phi: float) -> None:
         """Start from the measured state (v = 0), the actuators at rest at ``cmd``."""
-        cmd = np.clip(np.asarray(cmd, float), self.lo, self.hi)
+        c = [min(max(float(x), self.lo), self.hi) for x in cmd]
         self.x[:] = 0.0
         self.x[P], self.x[R], self.x[PHI] = p, r, phi
-        self.act[0] = cmd
+        self.act[0] = c
         self.act[1] = 0.0
-        self.limited = cmd.copy()
-        self.fifo = deque([cmd.copy() for _ in range(self.n_delay)])
-        self.lowpass.reset(0.0)
+        self.limited = np.array(c)
+        self.fifo = deque([tuple(c) for _ in range(self.n_delay)])
+        self._lp[:] = 0.0
 
     @property
     def predicted_p(self) -> float:
         return float(self.x[P])
 
     def step(self, cmd: np.ndarray, p: float) -> float:
-        """One sample: returns the filtered residual e_p [°/s]."""
+        """One sample: returns the filtered residual e_p [°/s].
+
+        Scalar arithmetic for the two 2-state actuators (cheaper than numpy on
+        2x2 blocks); ``step_reference`` is the same in matrix form (tested equal)."""
+        self.raw = (float(self.x[P]) - p) * DEG
+        lz = self._lp
+        lz[-1, 0] = self.raw
+        out = self._lp_m @ lz
+        lz[:-1] = out[1:]
+        self.residual = float(out[0, 0])
+        pos, rate = self.act
+        aileron = 0.5 * (float(pos[1]) - float(pos[0])) - self.aileron_trim
+        self.x = self.ad @ self.x + self.bd * aileron
+        self.fifo.append((float(cmd[0]), float(cmd[1])))
+        delayed = self.fifo.popleft()
+        (a00, a01), (a10, a11) = self._act_ad
+        b0, b1 = self._act_bd
+        lo, hi, step_max = self.lo, self.hi, self.max_step
+        for i in (0, 1):
+            lim = float(self.limited[i])
+            lim += min(max(delayed[i] - lim, -step_max), step_max)
+            self.limited[i] = lim
+            x0, x1 = float(pos[i]), float(rate[i])
+            pos[i] = min(max(a00 * x0 + a01 * x1 + b0 * lim, lo), hi)
+            rate[i] = a10 * x0 + a11 * x1 + b1 * lim
+        return self.residual
+
+    def step_reference(self, cmd: np.ndarray, p: float) -> float:
+        """``step`` in matrix form, for tests."""
         self.raw = (self.x[P] - p) * DEG
         self.residual = float(self.lowpass.step(np.array((self.raw,)))[0])
-        # propagate the model to the next sample with the actuator position now
         aileron = 0.5 * (self.act[0, 1] - self.act[0, 0]) - self.aileron_trim
         self.x = self.ad @ self.x + self.bd * aileron
-        self.fifo.append(np.asarray(cmd, float))
-        delayed = self.fifo.popleft()
+        self.fifo.append(tuple(np.asarray(cmd, float)))
+        delayed = np.array(self.fifo.popleft())
         self.limited = self.limited + np.clip(delayed - self.limited, -self.max_step, self.max_step)
         self.act = self.act_ad @ self.act + np.outer(self.act_bd, self.limited)
         np.clip(self.act[0], self.lo, self.hi, out=self.act[0])
