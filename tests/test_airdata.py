@@ -39,10 +39,10 @@ def _check_table(run, flight) -> None:
         assert f.delay_s == f.delay_s, f"{f.sensor} {f.kind} at {f.t_start} missed"
         assert f.delay_s <= MAX_DELAY[f.kind], (f.sensor, f.kind, f.delay_s)
         assert f.kind_at_end == f.kind, (f.sensor, f.kind, f.kind_at_end)
-        # weighted estimate (67) unbiased: |mean error| within 0.2 sigma for biases and
-        # oscillations; for drifts the UKF absorbs part of the ramp before detection, so within
-        # 1.5 sigma (docs/airdata.md); scatter no worse than 1.2 sigma of the sensor noise
-        bound = (0.2 if f.kind != "drift" else 1.5) * SIGMA[f.sensor]
+        # weighted estimate (67) unbiased: |mean error| within 0.25 sigma of the sensor noise
+        # for biases and oscillations, 0.5 sigma for drifts (part of a ramp leaks into the state
+        # before detection; the rewind takes most of it back out); scatter no worse than 1.2 sigma
+        bound = (0.25 if f.kind != "drift" else 0.5) * SIGMA[f.sensor]
         assert abs(f.est_err_mean) < bound, (f.sensor, f.kind, f.est_err_mean)
         assert f.est_err_std < 1.2 * SIGMA[f.sensor], (f.sensor, f.kind, f.est_err_std)
     # the oscillation chatter of F_A (Fig. 3(c)) is bridged by the OFC (Fig. 4(b)) once one

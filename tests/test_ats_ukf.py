@@ -157,3 +157,19 @@ def test_missing_outputs_are_left_out():
     P_before = f.P.copy()
     r = f.step(u, X0, 0.01, np.zeros(6, bool))
     assert r.used == 0 and np.all(np.diag(f.P) > np.diag(P_before) - 1e-15)
+
+
+def test_rewind_takes_the_leaked_drift_back_out():
+    """Before a drift is detected the UKF update absorbs part of it into the state; the paper's
+    filter then estimates the fault short by that much for the rest of the window. Undoing the
+    sensor's own corrections of the last 5 s at detection removes most of that bias."""
+    drift = sa.SensorFault("airspeed", "drift", 5.0, 14.0, -0.2)
+    fl = sa.sample(sa.FlightParams(duration_s=14.0, seed=21, faults=(drift,)))
+    win = (fl.t > 10.0) & (fl.t < 14.0)
+    errs = {}
+    for rw in (0.0, 5.0):
+        r = _run(fl, "ats", COLD, P0_WIDE, rewind_s=rw)
+        assert r["flags"][win, 0].all()
+        errs[rw] = (r["f_bar"][win, 0] - fl.f[win, 0]).mean()
+    assert errs[0.0] > 0.06  # estimate short of the (negative) drift by the leaked part
+    assert abs(errs[5.0]) < 0.3 * errs[0.0]

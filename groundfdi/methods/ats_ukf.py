@@ -92,6 +92,9 @@ class AtsConfig:
     #: "ats" (Section III C), "rts" (RTS-UKF only, Section III A), "ukf" (normal UKF only)
     variant: str = "ats"
     fault_columns: str = "flagged"  # or "all"
+    #: at a new detection of sensor i, undo the state corrections its innovations made in the
+    #: last ``rewind_s`` seconds (the fault leaking in before it was detected); 0 = off (paper)
+    rewind_s: float = 0.0
 
 
 @dataclass
@@ -163,6 +166,12 @@ class AtsUkf:
         self._all_cols = config.fault_columns == "all"
         self.T = np.asarray(config.threshold, float)
         self.eta = np.asarray(config.eta, float)
+        self.elapsed = 0.0
+        n_rw = 4096 if config.rewind_s > 0 else 1
+        self._rw_t = np.full(n_rw, -np.inf)  # time of each stored correction
+        self._rw_c = np.zeros((n_rw, L, P_FAULTS))  # K[:, i] (gamma_i - f_hat_i), i = V, alpha, beta
+        self._rw_k = 0
+        self.rewound = np.zeros(P_FAULTS)  # last rewind applied per sensor (state units of x_i)
 
     # --- step 1 ---------------------------------------------------------------------------
     def time_update(self, u: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -222,6 +231,7 @@ class AtsUkf:
         gamma[5] = wrap_pi(gamma[5])
         self.u_prev = u
         self.k += 1
+        self.elapsed += dt
         if avail is None or avail.all():
             obs = None
             g = gamma
@@ -241,6 +251,7 @@ class AtsUkf:
                               np.zeros(P_FAULTS), np.zeros(P_FAULTS), nan3, 0)
         self._push_innovation(gamma, air)
         # mode transitions and FDI
+        prev_flags = self.flags
         if self.mode == MODE_INIT:
             full = self._cnt.min() > cfg.window
             if full and np.all(np.abs(self.dC) < self.eta):
@@ -272,6 +283,8 @@ class AtsUkf:
                 P += Kr @ Pf @ Kr.T  # (46): P^- - K (P_yy - F P^f F^T) K^T
                 f_hat[sens] = fh
                 f_std[sens] = np.sqrt(np.diag(Pf))
+        if cfg.rewind_s > 0:
+            self._rewind(x, K, g, f_hat, obs, prev_flags)
         self.P = 0.5 * (P + P.T)
         x[5] = wrap_pi(x[5])
         self.x = x
@@ -283,6 +296,31 @@ class AtsUkf:
             gamma[~avail] = np.nan
         return StepResult(self.mode, gamma, self.C, flags, f_hat, f_bar, f_std,
                           6 if obs is None else int(obs.size))
+
+    def _rewind(self, x: np.ndarray, K: np.ndarray, g: np.ndarray, f_hat: np.ndarray,
+                obs: np.ndarray | None, prev_flags: np.ndarray) -> None:
+        """Store this step's state corrections by the V, alpha, beta innovations,
+        K[:, i] (gamma_i - f_hat_i), and at a new flag of sensor i subtract its corrections of
+        the last ``rewind_s`` seconds from ``x`` (in place)."""
+        j = self._rw_k % self._rw_t.size
+        c = self._rw_c[j]
+        if obs is None:
+            c[:] = K[:, :P_FAULTS] * (g[:P_FAULTS] - f_hat)
+        else:
+            c[:] = 0.0
+            for col, o in enumerate(obs.tolist()):
+                if o < P_FAULTS:
+                    c[:, o] = K[:, col] * (g[col] - f_hat[o])
+        self._rw_t[j] = self.elapsed
+        self._rw_k += 1
+        new = self.flags & ~prev_flags
+        if new.any():
+            recent = self._rw_t >= self.elapsed - self.config.rewind_s
+            for i in np.flatnonzero(new).tolist():
+                undo = self._rw_c[recent, :, i].sum(axis=0)
+                x -= undo
+                self.rewound[i] = undo[i]
+                self._rw_c[recent, :, i] = 0.0  # never undo the same correction twice
 
     def _push_innovation(self, gamma: np.ndarray, air: np.ndarray) -> None:
         """Windowed innovation covariance (66), diagonal of the air-data block, and its change

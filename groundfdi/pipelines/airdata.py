@@ -95,6 +95,9 @@ class AirdataParams:
                          choices=("ats", "rts", "ukf"))
     fault_columns: str = param("flagged", doc="faults the three-step update estimates: the flagged "
                                "sensors, or all three", choices=("flagged", "all"))
+    rewind_s: float = param(5.0, doc="at a new detection, undo the state corrections the sensor's "
+                            "innovations made in the last rewind_s (the fault leaking in before it "
+                            "was detected); 0 = the paper", units="s", lo=0.0)
     measurement_model: str = param("simple", doc="simple = (19)-(24); vane = real-life boom model "
                                    "(68)-(70)", choices=("simple", "vane"))
     c_alpha0: float = param(0.0, doc="alpha vane offset C_alpha0 (69)", units="rad")
@@ -147,7 +150,8 @@ class AirdataParams:
     def config(self) -> AtsConfig:
         return AtsConfig(window=self.window, eta=(self.eta[0], self.eta[1], self.eta[2]),
                          threshold=(self.threshold[0], self.threshold[1], self.threshold[2]),
-                         variant=self.variant, fault_columns=self.fault_columns)
+                         variant=self.variant, fault_columns=self.fault_columns,
+                         rewind_s=self.rewind_s)
 
     def vane(self) -> VaneModel | None:
         if self.measurement_model != "vane":
