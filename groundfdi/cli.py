@@ -64,7 +64,7 @@ def cmd_replay(a: argparse.Namespace) -> int:
 def cmd_check(a: argparse.Namespace) -> int:
     from .check import check_log, find_logs, junit_xml, results_table
 
-    con = Console()
+    con = Console() if Console().is_terminal else Console(width=150)
     logs = find_logs(a.target)
     if not logs:
         con.print(f"no logs with truth files under {a.target}")
@@ -147,7 +147,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     r = sub.add_parser("replay", help="replay a .tlog (or any pymavlink source) through the pipelines")
     r.add_argument("log")
-    r.add_argument("--config", help="monitor.toml (sysid -> profile)")
+    r.add_argument("--config", help="monitor.toml: sysid -> profile (default: configs/monitor.toml)")
     r.add_argument("--airframe", help="profile name in configs/ or a profile path, for every aircraft")
     r.add_argument("--report", help="write the replay report (JSON) here")
     r.add_argument("--plot", help="write a PNG of each pipeline's series (needs matplotlib)")
@@ -157,8 +157,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     c = sub.add_parser("check", help="replay logs with NAME.truth.json beside them and compare")
     c.add_argument("target", help="a .tlog or a directory of them")
-    c.add_argument("--config")
-    c.add_argument("--airframe")
+    c.add_argument("--config", help="monitor.toml (default: configs/monitor.toml)")
+    c.add_argument("--airframe", help="one profile for every aircraft")
     c.add_argument("--junit", help="write JUnit XML here")
     c.set_defaults(fn=cmd_check)
 

@@ -1,5 +1,6 @@
 import json
 import xml.etree.ElementTree as ET
+from pathlib import Path
 
 import pytest
 from flightgen import Flight, write_flight
@@ -8,6 +9,8 @@ from groundfdi.check import check_log, compare
 from groundfdi.cli import main
 from groundfdi.replay import replay
 from groundfdi.sim import TruthFault, write_truth
+
+HEALTH = str(Path(__file__).parent / "data" / "engine_health_only.toml")
 
 REPORT_KEYS = {"log", "first_record_unix", "duration_s", "messages", "wall_s", "realtime_factor", "aircraft"}
 EVENT_KEYS = {"t", "time_boot_s", "sysid", "pipeline", "fault", "sensor", "state", "severity", "message",
@@ -22,14 +25,14 @@ def frozen_log(tmp_path_factory):
 
 def test_report_follows_the_contract(frozen_log, tmp_path):
     out = tmp_path / "r.json"
-    assert main(["replay", str(frozen_log), "--airframe", "banshee", "--report", str(out), "-q"]) == 0
+    assert main(["replay", str(frozen_log), "--airframe", HEALTH, "--report", str(out), "-q"]) == 0
     rep = json.loads(out.read_text())
     assert REPORT_KEYS <= set(rep)
     assert rep["first_record_unix"] == pytest.approx(1_800_000_000.0)
     assert rep["duration_s"] == pytest.approx(60.0, abs=0.1)
     assert [a["sysid"] for a in rep["aircraft"]] == [1, 2]  # the GCS on 255 is not an aircraft
     for ac in rep["aircraft"]:
-        assert ac["airframe"] == "banshee" and "health" in ac["pipelines"]
+        assert ac["airframe"] == "engine-test" and "health" in ac["pipelines"]
         raised = [e for e in ac["events"] if e["state"] == "raised" and e["severity"] == "critical"]
         assert len(raised) == 1 and raised[0]["fault"] == "airspeed_sensor"
         e = raised[0]
@@ -40,22 +43,22 @@ def test_report_follows_the_contract(frozen_log, tmp_path):
 
 
 def test_same_log_same_alarms(frozen_log):
-    a = replay(frozen_log, airframe="banshee").events
-    b = replay(frozen_log, airframe="banshee").events
+    a = replay(frozen_log, airframe=HEALTH).events
+    b = replay(frozen_log, airframe=HEALTH).events
     assert a == b and a
 
 
 def test_plot_is_written(frozen_log, tmp_path):
     png = tmp_path / "p.png"
-    assert main(["replay", str(frozen_log), "--airframe", "banshee", "--plot", str(png), "-q"]) == 0
+    assert main(["replay", str(frozen_log), "--airframe", HEALTH, "--plot", str(png), "-q"]) == 0
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
 
 
 def test_alarm_log_holds_the_events(frozen_log, tmp_path):
     jl = tmp_path / "a.jsonl"
-    main(["replay", str(frozen_log), "--airframe", "banshee", "--alarm-log", str(jl), "-q"])
+    main(["replay", str(frozen_log), "--airframe", HEALTH, "--alarm-log", str(jl), "-q"])
     lines = [json.loads(x) for x in jl.read_text().splitlines()]
-    assert lines == replay(frozen_log, airframe="banshee").events
+    assert lines == replay(frozen_log, airframe=HEALTH).events
 
 
 def _truth(log, faults):
@@ -66,18 +69,18 @@ def test_check_passes_detected_fault_and_fails_missed_or_false(tmp_path):
     log = write_flight(tmp_path / "frz.tlog", Flight(duration=60, freeze_airspeed_at=30.0))
     fault = TruthFault(1, "health", "airspeed_sensor", "frozen", 30.0, None, 0.0, "m/s", detect_within_s=10)
     _truth(log, [fault])
-    res = check_log(log, airframe="banshee")
+    res = check_log(log, airframe=HEALTH)
     assert res.passed and res.faults[0].detected and 4.0 <= res.faults[0].delay_s <= 6.0
     # too tight an allowed delay: a miss
     fault.detect_within_s = 2.0
     _truth(log, [fault])
-    assert not check_log(log, airframe="banshee").passed
+    assert not check_log(log, airframe=HEALTH).passed
     # no truth fault at all: the same alarm is a false alarm
     _truth(log, [])
-    res = check_log(log, airframe="banshee")
+    res = check_log(log, airframe=HEALTH)
     assert not res.passed and len(res.false_alarms) == 1
     junit = tmp_path / "j.xml"
-    assert main(["check", str(tmp_path), "--airframe", "banshee", "--junit", str(junit)]) == 1
+    assert main(["check", str(tmp_path), "--airframe", HEALTH, "--junit", str(junit)]) == 1
     root = ET.fromstring(junit.read_text())
     assert root.get("failures") == "1"
 
@@ -85,7 +88,7 @@ def test_check_passes_detected_fault_and_fails_missed_or_false(tmp_path):
 def test_check_fault_free_log_passes(tmp_path):
     log = write_flight(tmp_path / "ok.tlog", Flight(duration=40))
     _truth(log, [])
-    assert main(["check", str(log), "--airframe", "banshee"]) == 0
+    assert main(["check", str(log), "--airframe", HEALTH]) == 0
 
 
 def test_compare_isolation_and_windows():

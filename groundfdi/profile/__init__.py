@@ -248,9 +248,20 @@ class MonitorConfig:
         return (e.profile, True) if e else (self.default_profile, False)
 
 
+def default_monitor_config_path() -> Path | None:
+    """``configs/monitor.toml`` of the working directory or the one shipped with the package."""
+    for d in _config_dirs():
+        if (d / "monitor.toml").is_file():
+            return d / "monitor.toml"
+    return None
+
+
 def load_monitor_config(path: str | Path | None) -> MonitorConfig:
+    """Load a monitor config; ``None`` = the default ``configs/monitor.toml`` (or built-in defaults)."""
     if path is None:
-        return MonitorConfig()
+        path = default_monitor_config_path()
+        if path is None:
+            return MonitorConfig()
     p = Path(path)
     data = _read_toml(p)
     cfg = load_table(MonitorConfig, data, p)
