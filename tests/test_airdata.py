@@ -222,3 +222,25 @@ def test_calibrate_writes_a_loadable_profile(tmp_path, citation):
     assert isinstance(cal, AirdataParams)
     assert cal.threshold != AirdataParams().threshold
     assert all(x > 0 for x in cal.threshold + cal.eta)
+
+
+def test_vane_measurement_model_recovers_the_true_angles(citation):
+    """Real-life boom model (68)-(70) with the simulator's vane constants, wind and light gusts:
+    with ``measurement_model = "vane"`` the filter estimates the true alpha (the simple model
+    takes the vane's offset and up-wash for the state) and still detects Table 1's faults."""
+    prof, cold = citation
+    v = sa.REALLIFE_VANES
+    pr = sa.reallife_table1_params(seed=18)
+    errs = {}
+    for mm, dur in (("simple", 9.0), ("vane", 33.0)):
+        fl = sa.sample(dataclasses.replace(pr, duration_s=dur))
+        par = dataclasses.replace(cold, measurement_model=mm, c_alpha0=v.c_alpha0, c_up=v.c_up,
+                                  x_alpha=v.x_alpha, c_beta0=v.c_beta0, c_si=v.c_si,
+                                  x_beta=v.x_beta, z_beta=v.z_beta)
+        run = drive(fl, par, prof)
+        w = (run.t > 2) & (run.t < 9)
+        errs[mm] = np.abs(run.series["alpha"][w] - fl.x[w, 1]).max()
+        sc = score(run, fl, grace_s=0.5)
+        assert sum(sc.false_seconds.values()) == 0.0
+        assert all(f.delay_s <= MAX_DELAY[f.kind] for f in sc.faults if f.t_start < dur - 2)
+    assert errs["vane"] < 0.004 < 0.01 < errs["simple"]

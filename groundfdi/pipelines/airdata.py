@@ -242,10 +242,8 @@ class AirdataPipeline(Pipeline):
 
     @staticmethod
     def check_profile(params: AirdataParams, profile: Any) -> None:
+        """Refuse a table that cannot run (lengths, signs; also checked by the schema)."""
         params.validate()
-        if params.variant != "ats":
-            # comparison filters run without FDI: allowed, but say so at load
-            pass
 
     # ------------------------------------------------------------------------------------
     def _stale_reason(self, t: float, sig: SignalState) -> str:
