@@ -397,7 +397,8 @@ def fit_thresholds(
 
 def calibrate(logs: list[Path], profile_path: Path, out_path: Path, pfa_per_hour: float) -> str:
     """Fit ``threshold`` (T) and ``eta`` of ``[pipelines.airdata]`` to fault-free ``logs`` replayed
-    with ``profile_path``, write the calibrated profile to ``out_path``; returns a summary."""
+    with ``profile_path`` (FDI switched off, so the filter runs its normal UKF update throughout),
+    write the calibrated profile to ``out_path``; returns a summary."""
     from ..profile import load_profile
     from ..profile.edit import set_values
     from ..replay import replay
@@ -407,8 +408,14 @@ def calibrate(logs: list[Path], profile_path: Path, out_path: Path, pfa_per_hour
         raise ValueError(f"{profile_path}: pipelines.run has no airdata")
     params: AirdataParams = prof.pipelines["airdata"]
     Cs, dCs, seconds, dts = [], [], 0.0, []
+    # collect C with the FDI switched off, so that no (false) flag changes the filter's updates
+    import tempfile
+
+    tmpdir = tempfile.mkdtemp(prefix="groundfdi-cal-")
+    probe = set_values(profile_path, Path(tmpdir) / Path(profile_path).name,
+                       {"pipelines.airdata.threshold": [1e30, 1e30, 1e30]}, "calibration probe")
     for log in logs:
-        res = replay(log, airframe=str(profile_path), record_series=True)
+        res = replay(log, airframe=str(probe), record_series=True)
         for per in res.series.values():
             s = per.get("airdata")
             if not s or "C_V" not in s:
@@ -421,6 +428,9 @@ def calibrate(logs: list[Path], profile_path: Path, out_path: Path, pfa_per_hour
             dCs.append(np.column_stack([s["dC_V"][ok], s["dC_alpha"][ok], s["dC_beta"][ok]]))
             seconds += float(t[-1] - t[0])
             dts.append(float(np.median(np.diff(t))))
+    import shutil
+
+    shutil.rmtree(tmpdir, ignore_errors=True)
     if not Cs:
         raise ValueError("calibrate: no airdata series in the logs (is the profile's airdata running?)")
     C, dC = np.vstack(Cs), np.vstack(dCs)
