@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import asyncio
 import math
+import os
 import time
 from collections import deque
 from collections.abc import Callable, Iterable
@@ -53,8 +54,11 @@ class MonitorStats:
     statustext_sent: int = 0
     heartbeats_sent: int = 0
     max_backlog: int = 0
-    #: seconds from a packet's reception to the STATUSTEXT it caused being sent
+    #: seconds from a packet's reception (kernel time stamp where there is one) to the
+    #: STATUSTEXT it caused being sent (real clock only)
     latencies: deque[float] = field(default_factory=lambda: deque(maxlen=100_000))
+    #: (receive time, seconds from reception to handled) of every packet, with ``measure``
+    packet_latencies: deque[tuple[float, float]] = field(default_factory=lambda: deque(maxlen=2_000_000))
 
 
 class Monitor:
@@ -75,6 +79,7 @@ class Monitor:
         clock: Callable[[], float] = time.time,
         queue_max: int = QUEUE_MAX,
         fsync: bool = True,
+        measure: bool = False,
     ) -> None:
         self.config = config
         self.clock = clock
@@ -94,7 +99,10 @@ class Monitor:
         self.outputs = [UdpOut(u) for u in outs]
         self.encoder = StatusEncoder(config.source_system, config.source_component, signing_key)
         path = alarm_log if alarm_log is not None else config.alarm_log
-        self.log: JsonlAlarmLog | None = JsonlAlarmLog(path, fsync=fsync) if path else None
+        # records are flushed one by one and fsync'd once per batch (the events one packet
+        # caused), before any of them is shown or sent
+        self.log: JsonlAlarmLog | None = JsonlAlarmLog(path, fsync=False) if path else None
+        self._fsync = fsync
         self.board = AlarmBoard()
         self.sinks = list(sinks)
         self.stats = MonitorStats()
@@ -102,11 +110,13 @@ class Monitor:
         self.aircraft_links: dict[int, list[Link]] = {}
         self.created: dict[int, float] = {}  # sysid -> when first heard (a HEARTBEAT is not handled)
         self.warnings: list[str] = []
-        self._queues: dict[int, asyncio.Queue[tuple[Any, float, float]]] = {}
+        self._queues: dict[int, asyncio.Queue[tuple[Any, float]]] = {}
         self._tasks: list[asyncio.Task[Any]] = []
         self._running = False
         self._queue_max = queue_max
         self._new_callbacks: list[Callable[[Aircraft], None]] = []
+        self._real_clock = clock is time.time
+        self._measure = measure and self._real_clock
 
     # ------------------------------------------------------------------ lifecycle
     def preload(self) -> None:
@@ -162,14 +172,13 @@ class Monitor:
     def dispatch(self, link: Link | None, addr: Any, msg: Any, recv_t: float) -> None:
         """A message accepted by a link: queue it for its aircraft's worker, or (a new
         system id, or no workers running) route it at once."""
-        mono = time.perf_counter()
         sysid = msg.get_srcSystem()
         q = self._queues.get(sysid)
         if q is not None:
             if q.qsize() >= self._queue_max:
                 self.stats.queue_dropped += 1
                 return
-            q.put_nowait((msg, recv_t, mono))
+            q.put_nowait((msg, recv_t))
             if link is not None:
                 self._note_link(sysid, link)
             return
@@ -182,7 +191,7 @@ class Monitor:
         if link is not None and sysid in self.router.aircraft:
             self._note_link(sysid, link)
         if events:
-            self.emit(events, mono)
+            self.emit(events, recv_t)
 
     def _note_link(self, sysid: int, link: Link) -> None:
         lst = self.aircraft_links.setdefault(sysid, [])
@@ -202,14 +211,17 @@ class Monitor:
     def _start_worker(self, ac: Aircraft) -> None:
         if ac.sysid in self._queues:
             return
-        q: asyncio.Queue[tuple[Any, float, float]] = asyncio.Queue()
+        q: asyncio.Queue[tuple[Any, float]] = asyncio.Queue()
         self._queues[ac.sysid] = q
         self._tasks.append(asyncio.create_task(self._worker(ac, q), name=f"sys{ac.sysid}"))
 
-    async def _worker(self, ac: Aircraft, q: asyncio.Queue[tuple[Any, float, float]]) -> None:
+    async def _worker(self, ac: Aircraft, q: asyncio.Queue[tuple[Any, float]]) -> None:
         stats = self.stats
         t0 = self.t0
         handle = ac.handle
+        measure = self._measure
+        lat = stats.packet_latencies
+        now = time.time
         while True:
             item = await q.get()
             n = q.qsize()
@@ -218,14 +230,16 @@ class Monitor:
             batch = [item]
             for _ in range(min(n, 255)):
                 batch.append(q.get_nowait())
-            for msg, recv_t, mono in batch:
+            for msg, recv_t in batch:
                 try:
                     events = handle(msg, recv_t, recv_t - t0)
                 except Exception:
                     stats.handle_errors += 1
                     continue
                 if events:
-                    self.emit(events, mono)
+                    self.emit(events, recv_t)
+                if measure:
+                    lat.append((recv_t, now() - recv_t))
             stats.processed += len(batch)
             if len(batch) > 1:
                 await asyncio.sleep(0)  # let the other aircraft and the readers in
@@ -286,14 +300,17 @@ class Monitor:
         self.stats.heartbeats_sent += 1
 
     # ------------------------------------------------------------------ alarms out
-    def emit(self, events: list[Event], recv_mono: float | None = None) -> None:
-        """Log (first), show, send."""
+    def emit(self, events: list[Event], recv_t: float | None = None) -> None:
+        """Log (first), show, send. ``recv_t``: when the packet that caused them arrived."""
         unix = self.clock()
-        for ev in events:
-            if self.log is not None:
+        log = self.log
+        if log is not None:
+            for ev in events:
                 rec = ev.to_dict()
                 rec["unix"] = round(unix, 3)
-                self.log.write(rec)
+                log.write(rec)
+            self._sync_log()
+        for ev in events:
             self.board.apply(ev, unix)
             for s in self.sinks:
                 try:
@@ -307,8 +324,8 @@ class Monitor:
                 for out in self.outputs:
                     out.send(data)
                 self.stats.statustext_sent += 1
-                if recv_mono is not None:
-                    self.stats.latencies.append(time.perf_counter() - recv_mono)
+                if recv_t is not None and self._real_clock:
+                    self.stats.latencies.append(time.time() - recv_t)
 
     def acknowledge(self, index: int | None = None) -> list[AlarmEntry]:
         """The operator acknowledges alarm ``index`` (1-based as listed) or all: the bell
@@ -323,7 +340,13 @@ class Monitor:
                     st.states[f"{e.fault}/{e.sensor}"].acknowledged = True
             if self.log is not None:
                 self.log.write(ack_record(e, unix - self.t0, unix, ac.t if ac else math.nan))
+        if done:
+            self._sync_log()
         return done
+
+    def _sync_log(self) -> None:
+        if self.log is not None and self._fsync:
+            os.fsync(self.log._f.fileno())  # JsonlAlarmLog flushes each record; one fsync per batch
 
     def _print_warning(self, w: str) -> None:
         for s in self.sinks:

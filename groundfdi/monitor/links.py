@@ -28,6 +28,8 @@ import contextlib
 import hashlib
 import ipaddress
 import socket
+import struct
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -42,6 +44,9 @@ Address = Any  # a (host, port) tuple for UDP, None for stream links
 MessageHandler = Callable[["Link", Address, Any, float], None]
 
 UDP_RCVBUF = 4 << 20  # bytes asked for (the kernel caps it at net.core.rmem_max)
+_SO_TIMESTAMPNS = 35  # Linux SO_TIMESTAMPNS(_OLD) == SCM_TIMESTAMPNS; Python does not export it
+_TIMESPEC = struct.Struct("@qq")
+_CMSG_SPACE = socket.CMSG_SPACE(_TIMESPEC.size)
 DRAIN_MAX = 1024  # datagrams read per wake-up of a UDP link before the loop runs other work
 _SIGNING_EPOCH = 1_420_070_400  # 2015-01-01, the MAVLink 2 signing timestamp epoch
 
@@ -311,22 +316,40 @@ class _UdpSocket:
             self.sock.close()
             raise
         self.sockname = self.sock.getsockname()
+        # the kernel's receive time stamps each datagram (Linux), so time spent queued in the
+        # socket while the loop was busy counts as latency, and recv_t is when it arrived
+        self.kernel_ts = False
+        if sys.platform == "linux" and link.clock is time.time:
+            with contextlib.suppress(OSError):
+                self.sock.setsockopt(socket.SOL_SOCKET, _SO_TIMESTAMPNS, 1)
+                self.kernel_ts = True
         loop.add_reader(self.sock.fileno(), self._drain)
 
     def _drain(self) -> None:
         link = self.link
-        recv = self.sock.recvfrom
         clock = link.clock
+        kernel_ts = self.kernel_ts
+        recvmsg = self.sock.recvmsg
+        recv = self.sock.recvfrom
         for _ in range(DRAIN_MAX):
             try:
-                data, addr = recv(65536)
+                if kernel_ts:
+                    data, anc, _flags, addr = recvmsg(65536, _CMSG_SPACE)
+                    t = clock()
+                    for level, kind, cdata in anc:
+                        if level == socket.SOL_SOCKET and kind == _SO_TIMESTAMPNS and len(cdata) >= 16:
+                            sec, nsec = _TIMESPEC.unpack_from(cdata)
+                            t = sec + nsec * 1e-9
+                else:
+                    data, addr = recv(65536)
+                    t = clock()
             except (BlockingIOError, InterruptedError):
                 return
             except OSError:  # ICMP port unreachable from a udpout peer that is not up yet
                 link.counters.send_errors += 1
                 return
             try:
-                link.feed_datagram(data, addr, clock())
+                link.feed_datagram(data, addr, t)
             except Exception:  # a bug downstream must not stop the link reading
                 link.counters.junk += 1
 
