@@ -46,6 +46,7 @@ fault models.
 from __future__ import annotations
 
 import math
+from array import array
 from collections.abc import Iterator
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -305,6 +306,12 @@ _STREAMS: tuple[tuple[str, str, float], ...] = (
     ("vfr_hud", "vfr_hud", 0.007),
 )
 STREAM_LATENCY = {name: lat for name, _, lat in _STREAMS}
+
+
+#: true values recorded at each VFR_HUD sample (``FlightData.truth``)
+TRUTH_FIELDS = ("t", "tas", "ias", "pitot_clean", "pitot_faulty", "wind_n", "wind_e", "wind_d",
+                "vn", "ve", "vd", "alt", "engine_speed", "thrust", "drag", "alpha", "bank", "rho",
+                "on_ground")
 
 
 @dataclass
@@ -622,8 +629,9 @@ def run(p: FlightParams) -> FlightData:
     v_ap = 0.0 if p.takeoff else v_cmd
 
     # sample buffers
-    rec: dict[str, list[tuple[float, ...]]] = {name: [] for name in dec}
-    truth_rec: list[tuple[float, ...]] = []
+    # compact float64 buffers (8 bytes a value) so hour-long flights stay small in memory
+    rec: dict[str, array] = {name: array("d") for name in dec}
+    truth_rec = array("d")
     gps_hist: list[tuple[float, float, float, float, float, float]] = []
     gps_lag = int(round(sen.gps_latency_s / dt))
     prev_euler: tuple[float, float, float] | None = None
@@ -795,14 +803,14 @@ def run(p: FlightParams) -> FlightData:
         # --- sampling ---
         if k % dec["vfr_hud"] == 0:
             vg_true = math.hypot(gvn, gve)
-            rec["vfr_hud"].append((t, v_pitot_ias, vg_true, psi, throttle, h_baro, -vd))
+            rec["vfr_hud"].extend((t, v_pitot_ias, vg_true, psi, throttle, h_baro, -vd))
             if p.record_truth:
-                truth_rec.append((t, va, ias_true, clean, faulty, w_n, w_e, w_d, gvn, gve, vd,
+                truth_rec.extend((t, va, ias_true, clean, faulty, w_n, w_e, w_d, gvn, gve, vd,
                                   h, n_eng, thrust, drag, alpha, mu, rho, float(on_ground)))
         if k % dec["attitude"] == 0:
-            rec["attitude"].append((t, phi, theta, psi, rate_p, rate_q, rate_r))
+            rec["attitude"].extend((t, phi, theta, psi, rate_p, rate_q, rate_r))
         if k % dec["highres_imu"] == 0:
-            rec["highres_imu"].append((t, f_b[0], f_b[1], f_b[2], rate_p, rate_q, rate_r,
+            rec["highres_imu"].extend((t, f_b[0], f_b[1], f_b[2], rate_p, rate_q, rate_r,
                                        p_static, temp))
         if k % dec["gps"] == 0 or k % dec["global_position"] == 0:
             g = gps_hist[0]
@@ -811,17 +819,17 @@ def run(p: FlightParams) -> FlightData:
                 if t >= f.t_start and (f.t_end is None or t < f.t_end):
                     gb += f.magnitude
             if k % dec["gps"] == 0:
-                rec["gps"].append((t,) + g + (gb,))
+                rec["gps"].extend((t,) + g + (gb,))
             if k % dec["global_position"] == 0:
-                rec["global_position"].append((t,) + g + (gb, psi))
+                rec["global_position"].extend((t,) + g + (gb, psi))
         if k % dec["rpm"] == 0:
-            rec["rpm"].append((t, n_eng))
+            rec["rpm"].extend((t, n_eng))
         if k % dec["scaled_pressure"] == 0:
-            rec["scaled_pressure"].append((t, p_static, dp, temp))
+            rec["scaled_pressure"].extend((t, p_static, dp, temp))
         if k % dec["heartbeat"] == 0:
-            rec["heartbeat"].append((t,))
+            rec["heartbeat"].extend((t,))
         if k % dec["wind"] == 0:
-            rec["wind"].append((t,))
+            rec["wind"].extend((t,))
 
         # --- integrate (explicit Euler) ---
         n_eng += (n_ss - n_eng) * dt / af.tau_engine
@@ -852,10 +860,8 @@ def run(p: FlightParams) -> FlightData:
         p.wind_speed, p.wind_dir_to))
     truth: dict[str, np.ndarray] = {}
     if p.record_truth and truth_rec:
-        arr = np.asarray(truth_rec)
-        names = ("t", "tas", "ias", "pitot_clean", "pitot_faulty", "wind_n", "wind_e", "wind_d",
-                 "vn", "ve", "vd", "alt", "engine_speed", "thrust", "drag", "alpha", "bank",
-                 "rho", "on_ground")
+        arr = np.frombuffer(truth_rec, dtype=float).reshape(-1, len(TRUTH_FIELDS)).copy()
+        names = TRUTH_FIELDS
         truth = {nm: arr[:, i] for i, nm in enumerate(names)}
     return FlightData(p, af, tr, streams, truth, _truth_faults(p, realised), crash_t)
 
@@ -871,7 +877,7 @@ def _ar1(rng: np.random.Generator, n: int, sigma: float, tau: float, dt: float) 
     return np.concatenate(([sigma * e[0]], y))
 
 
-def _sensor_streams(p: FlightParams, af: Airframe, rec: dict[str, list[tuple[float, ...]]],
+def _sensor_streams(p: FlightParams, af: Airframe, rec: dict[str, array],
                     rngs: tuple[np.random.Generator, ...],
                     wind: tuple[float, float]) -> dict[str, dict[str, np.ndarray]]:
     """Noise and quantisation of the sampled true values (vectorised)."""
@@ -880,8 +886,7 @@ def _sensor_streams(p: FlightParams, af: Airframe, rec: dict[str, list[tuple[flo
     out: dict[str, dict[str, np.ndarray]] = {}
 
     def arr(name: str, width: int) -> np.ndarray:
-        a = np.asarray(rec[name], dtype=float)
-        return a.reshape(-1, width)
+        return np.frombuffer(rec[name], dtype=float).reshape(-1, width).copy()
 
     a = arr("vfr_hud", 7)
     n = a.shape[0]
