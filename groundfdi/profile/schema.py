@@ -102,6 +102,8 @@ def _convert(tp: Any, value: Any, path: str | Path, key: str, meta: dict[str, An
                 return _convert(a, value, path, key, meta)
             except ProfileError as e:
                 errors.append(e)
+        if len(errors) == 1:  # one type besides None (e.g. ServoMap | None): its precise error
+            raise errors[0]
         raise ProfileError(path, key, _type_name(tp), value)
     if origin is typing.Literal:
         if value not in args:
