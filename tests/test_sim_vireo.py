@@ -135,6 +135,40 @@ def test_actuator_step_response_is_the_second_order_servo() -> None:
     assert 0.015 < overshoot < 0.03
 
 
+def test_actuator_frequency_response_and_bandwidth() -> None:
+    """Sinusoidal commands at the control rate: the fundamental of the surface position
+    is G_a(jw) times the zero-order hold sinc(wT/2) e^{-jwT/2} and the delay e^{-jw tau}
+    (the ZOH images alias back at about 0.2 %); -3 dB at w_bw = 57.3 rad/s for z = 0.77."""
+    p = _calm()
+    T = 1.0 / p.control_hz
+    trim = math.radians(p.elevator_trim_deg)
+    w_a, z = p.actuator_omega, p.actuator_zeta
+    w_bw = w_a * math.sqrt(1 - 2 * z * z + math.sqrt((1 - 2 * z * z) ** 2 + 1))
+    assert w_bw == pytest.approx(57.3, abs=0.1)
+    amp = 2.0 * DEG
+    for w in (10.0, w_bw):
+        plant = VireoPlant(p)
+        n = int(4.0 / T)
+        t = np.arange(n) * T
+        y = np.empty(n)
+        for k in range(n):
+            y[k] = plant.X[4]
+            plant.step(trim + amp * math.sin(w * k * T), trim)
+        assert plant.substepped == 0
+        keep = t > 1.0
+        basis = np.column_stack([np.sin(w * t[keep]), np.cos(w * t[keep]), np.ones(keep.sum())])
+        (a, b, _), *_ = np.linalg.lstsq(basis, y[keep], rcond=None)
+        got = complex(a, b) / amp  # y ~ Im(H e^{jwt}) = |H| sin(wt + arg H)
+        s_ = 1j * w
+        want = w_a**2 / (s_**2 + 2 * z * w_a * s_ + w_a**2) * np.sinc(w * T / 2 / math.pi) \
+            * np.exp(-1j * w * (T / 2 + p.delay_s))
+        assert abs(got) == pytest.approx(abs(want), rel=0.01)
+        assert np.angle(got / want) == pytest.approx(0.0, abs=math.radians(1.0))
+    # at the bandwidth, the servo alone passes 1/sqrt(2)
+    s_ = 1j * w_bw
+    assert abs(w_a**2 / (s_**2 + 2 * z * w_a * s_ + w_a**2)) == pytest.approx(1 / math.sqrt(2), rel=1e-3)
+
+
 def test_rate_and_position_limits() -> None:
     p = _calm()
     T = 1.0 / p.control_hz
