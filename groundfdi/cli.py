@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from rich.console import Console
+from rich.markup import escape  # messages say "[m/s]", "[airframe]": text, not markup
 
 from .profile import ProfileError
 
@@ -202,14 +203,15 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(a.fn(a) or 0)
     except ProfileError as e:
-        _console().print(f"[bold red]profile error:[/] {e}", highlight=False)
+        _console().print(f"[bold red]profile error:[/] {escape(str(e))}", highlight=False)
         return 2
     except (FileNotFoundError, IsADirectoryError, PermissionError) as e:
-        _console().print(f"[bold red]error:[/] {e.filename or e}: {e.strerror or e}", highlight=False)
+        _console().print(f"[bold red]error:[/] {escape(f'{e.filename or e}: {e.strerror or e}')}",
+                         highlight=False)
         return 2
     except (KeyError, ValueError) as e:
         msg = e.args[0] if isinstance(e, KeyError) and e.args else e
-        _console().print(f"[bold red]error:[/] {msg}", highlight=False)
+        _console().print(f"[bold red]error:[/] {escape(str(msg))}", highlight=False)
         return 2
     except KeyboardInterrupt:
         return 130
