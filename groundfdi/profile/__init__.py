@@ -172,6 +172,13 @@ def load_profile(name_or_path: str | Path) -> Profile:
         raise ProfileError(path, "airframe", "a required table [airframe]")
     airframe = load_table(AirframeParams, _table(data, "airframe", path), path, "airframe")
     telemetry = load_table(TelemetryMap, _table(data, "telemetry", path), path, "telemetry")
+    from ..telemetry.decode import Decoder
+
+    try:
+        Decoder(telemetry)  # every listed source must be one the decoder knows, at load time
+    except ValueError as e:
+        key, _, what = str(e).partition(": ")
+        raise ProfileError(path, key, f"a source the decoder knows ({what})") from None
     ptab = _table(data, "pipelines", path)
     run = ptab.get("run", ["health"])
     if not isinstance(run, list) or not all(isinstance(x, str) for x in run):
