@@ -45,6 +45,8 @@ def replay(
     """Replay ``log_path`` (a .tlog or any pymavlink connection string)."""
     cfg = config if isinstance(config, MonitorConfig) else load_monitor_config(config)
     router = Router(cfg, airframe=airframe, record_series=record_series)
+    if airframe is not None:
+        router._profile(airframe)  # a broken --airframe is an error even if no aircraft is heard
     stats = ReadStats()
     sinks = list(sinks)
     source = messages if messages is not None else read_source(log_path, stats)
