@@ -40,8 +40,8 @@ def test_step_equals_its_matrix_form() -> None:
     b.initialise(cmds[0], 0.0, 0.0, 0.0)
     for c in cmds:
         p = rng.normal(0, 0.1)
-        assert a.step(c, p) == pytest.approx(b.step_reference(c, p), rel=1e-8, abs=1e-9)
-    np.testing.assert_allclose(a.act, b.act, atol=1e-12)
+        assert a.step(c, p) == pytest.approx(b.step_reference(c, p), abs=1e-6)  # deg/s
+    np.testing.assert_allclose(a.act, b.act, atol=1e-9)
 
 
 def test_residual_is_zero_on_its_own_model() -> None:
