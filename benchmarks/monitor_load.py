@@ -9,9 +9,10 @@ its simulator with the telemetry at 50 Hz (Banshee: ATTITUDE, HIGHRES_IMU,
 VFR_HUD at 50 Hz; air-data: every 100 Hz message at 50 Hz; Vireo:
 ATTITUDE/SERVO_OUTPUT_RAW at 46 Hz, a divisor of its 92 Hz controller), with
 its fault after ``fault_at`` s; each aircraft gets its own system id and a
-random start phase. A separate process (pinned to the other core) streams the
-merged records in real time over loopback UDP into the monitor, which runs in
-this process pinned to one core (``sched_setaffinity``).
+random start phase. A separate process streams the merged records in real time
+over loopback UDP into the monitor, which runs in this process on one asyncio
+thread (one core at most; ``--pin`` also pins it to one core and the sender to
+the other, which on a machine shared with other work measures that work).
 
 Measured per N, from the kernel's receive time stamp of every datagram:
 
@@ -192,15 +193,16 @@ def main() -> int:
     ap.add_argument("--n", default="5,10,20,30", help="fleet sizes to try, ascending")
     ap.add_argument("--duration", type=float, default=40.0, help="seconds of flight per trial")
     ap.add_argument("--fault-at", type=float, default=15.0)
+    ap.add_argument("--pin", action="store_true",
+                    help="pin the monitor to one core and the sender to the other (on a machine shared with other "
+                         "work this measures the other work more than the monitor)")
     ap.add_argument("--update-docs", action="store_true")
     a = ap.parse_args()
-    cpus = (0, 1)
-    if hasattr(os, "sched_setaffinity") and len(os.sched_getaffinity(0)) >= 2:
+    cpus = (-1, -1)
+    if a.pin and hasattr(os, "sched_setaffinity") and len(os.sched_getaffinity(0)) >= 2:
         avail = sorted(os.sched_getaffinity(0))
         cpus = (avail[0], avail[1])
         os.sched_setaffinity(0, {cpus[0]})
-    else:
-        cpus = (-1, -1)
     base = flights(a.fault_at, a.duration)
     rates = {k: len(v) / a.duration for k, v in base.items()}
     print("per-aircraft message rates:", {k: round(v) for k, v in rates.items()}, flush=True)
@@ -222,8 +224,10 @@ def main() -> int:
     best = ok[-1] if ok else None
     mem = [(r["rss_mb"] - one["rss_mb"]) / (r["n"] - 1) for r in results if r["n"] > 1]
     lines = [
-        f"{platform.processor() or platform.machine()}, Python {platform.python_version()}; the monitor pinned "
-        f"to one core, the sender on the other; {a.duration:.0f} s of flight per trial, faults at "
+        f"{platform.processor() or platform.machine()}, Python {platform.python_version()}, load average "
+        f"{os.getloadavg()[0]:.1f} at the end (other work on the 2 cores); the monitor on one thread"
+        f"{' pinned to one core' if a.pin else ''}, the sender in another process; {a.duration:.0f} s of flight per "
+        f"trial, faults at "
         f"{a.fault_at:.0f} s. Per-aircraft telemetry: " + ", ".join(f"{k} {v:.0f} msg/s" for k, v in rates.items())
         + " (fleet: the three airframes in turn).",
         "",

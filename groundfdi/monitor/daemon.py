@@ -99,10 +99,12 @@ class Monitor:
         self.outputs = [UdpOut(u) for u in outs]
         self.encoder = StatusEncoder(config.source_system, config.source_component, signing_key)
         path = alarm_log if alarm_log is not None else config.alarm_log
-        # records are flushed one by one and fsync'd once per batch (the events one packet
-        # caused), before any of them is shown or sent
+        # every record is written and flushed (in the OS: a crash of the monitor loses none)
+        # before anything is shown or sent; a batch holding an alarm (critical / warning) is
+        # also fsync'd before, a batch of info events only is fsync'd off the loop just after
         self.log: JsonlAlarmLog | None = JsonlAlarmLog(path, fsync=False) if path else None
         self._fsync = fsync
+        self._fsync_pending = False
         self.board = AlarmBoard()
         self.sinks = list(sinks)
         self.stats = MonitorStats()
@@ -162,6 +164,7 @@ class Monitor:
         for out in self.outputs:
             await out.close()
         if self.log is not None:
+            self._sync_log(True)
             self.log.close()
             self.log = None
 
@@ -305,11 +308,13 @@ class Monitor:
         unix = self.clock()
         log = self.log
         if log is not None:
+            urgent = False
             for ev in events:
                 rec = ev.to_dict()
                 rec["unix"] = round(unix, 3)
                 log.write(rec)
-            self._sync_log()
+                urgent = urgent or ev.severity in ("critical", "warning")
+            self._sync_log(urgent)
         for ev in events:
             self.board.apply(ev, unix)
             for s in self.sinks:
@@ -341,12 +346,33 @@ class Monitor:
             if self.log is not None:
                 self.log.write(ack_record(e, unix - self.t0, unix, ac.t if ac else math.nan))
         if done:
-            self._sync_log()
+            self._sync_log(True)
         return done
 
-    def _sync_log(self) -> None:
-        if self.log is not None and self._fsync:
-            os.fsync(self.log._f.fileno())  # JsonlAlarmLog flushes each record; one fsync per batch
+    def _sync_log(self, urgent: bool) -> None:
+        """fsync the alarm log (JsonlAlarmLog has flushed each record already)."""
+        if self.log is None or not self._fsync:
+            return
+        fd = self.log._f.fileno()
+        if not urgent:
+            try:
+                loop = asyncio.get_running_loop()
+            except RuntimeError:
+                loop = None
+            if loop is not None:
+                if not self._fsync_pending:
+                    self._fsync_pending = True
+                    loop.run_in_executor(None, self._background_fsync, fd)
+                return
+        os.fsync(fd)
+
+    def _background_fsync(self, fd: int) -> None:
+        try:
+            os.fsync(fd)
+        except OSError:  # closed meanwhile (stop() syncs before closing)
+            pass
+        finally:
+            self._fsync_pending = False
 
     def _print_warning(self, w: str) -> None:
         for s in self.sinks:

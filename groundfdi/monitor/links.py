@@ -202,8 +202,26 @@ class Link:
             c.junk += 1
             data = data[start:]
         flen = _frame_len(data)
-        if flen <= 0 or flen > len(data):  # bad incompat flags, or a torn frame: junk, cheaply
+        n = len(data)
+        if flen <= 0 or flen > n:  # bad incompat flags, or a torn frame: junk, cheaply
             c.junk += 1
+            return
+        if flen == n:  # the usual datagram: exactly one frame, decoded without the stream parser
+            try:
+                m = self.parser.decode(bytearray(data))
+            except mavlink2.MAVError as e:
+                if str(e.message) == "Invalid signature":
+                    if _is_signed(data):
+                        c.bad_signature_dropped += 1
+                    else:
+                        c.unsigned_dropped += 1
+                else:
+                    c.junk += 1
+                return
+            except Exception:  # struct errors and the like from a malformed payload
+                c.junk += 1
+                return
+            self._deliver(m, addr, recv_t)
             return
         self._parse(data, addr, recv_t)
         p = self.parser
@@ -228,14 +246,17 @@ class Link:
         if not msgs:
             return
         for m in msgs:
-            if self._accept(m):
-                sysid = m.get_srcSystem()
-                c = self.counters
-                c.messages += 1
-                c.by_sysid[sysid] = c.by_sysid.get(sysid, 0) + 1
-                if addr is not None:
-                    self.peers[sysid] = addr
-                self.on_message(self, addr, m, recv_t)
+            self._deliver(m, addr, recv_t)
+
+    def _deliver(self, m: Any, addr: Address, recv_t: float) -> None:
+        if self._accept(m):
+            sysid = m.get_srcSystem()
+            c = self.counters
+            c.messages += 1
+            c.by_sysid[sysid] = c.by_sysid.get(sysid, 0) + 1
+            if addr is not None:
+                self.peers[sysid] = addr
+            self.on_message(self, addr, m, recv_t)
 
     def _accept(self, m: Any) -> bool:
         c = self.counters
