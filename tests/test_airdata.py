@@ -244,3 +244,16 @@ def test_vane_measurement_model_recovers_the_true_angles(citation):
         assert sum(sc.false_seconds.values()) == 0.0
         assert all(f.delay_s <= MAX_DELAY[f.kind] for f in sc.faults if f.t_start < dur - 2)
     assert errs["vane"] < 0.004 < 0.01 < errs["simple"]
+
+
+def test_yaw_near_plus_minus_pi_wraps_cleanly(citation):
+    """Heading on the +/- pi seam: the noisy yaw measurement jumps by 2 pi; innovation and state
+    are wrapped, no alarm, the heading estimate stays on the truth."""
+    prof, _ = citation
+    fl = sa.sample(dataclasses.replace(sa.nominal_params(seed=19, duration_s=12.0), psi0=math.pi - 0.001))
+    assert (fl.y_m[:, 5] < 0).any() and (fl.y_m[:, 5] > 0).any()
+    run = drive(fl, prof.pipelines["airdata"], prof)
+    assert all(not v.active for vs in run.verdicts for v in vs)
+    ok = run.series["mode"] >= 1
+    dpsi = (run.series["psi"][ok] - fl.x[ok, 5] + math.pi) % (2 * math.pi) - math.pi
+    assert np.abs(dpsi).max() < 0.01
