@@ -357,8 +357,23 @@ class VireoPlant:
             self.segments.append((self.f * self.T, self.m + 1))
         self.segments.append(((1.0 - self.f) * self.T, self.m))
         self._mats: dict[float, tuple[np.ndarray, np.ndarray]] = {}
-        for h, _ in self.segments:
-            self._mat(h)
+        # fast path of a tick when no limit can be reached: X+ = M [X, u1_l, u1_r, u2_l, u2_r,
+        # v_g, p_g] with the two segments' ZOH steps composed; the servo-only part of the
+        # first segment (4x4, 4x2) gives the mid-tick servo state for the second bound check
+        mats = [self._mat(h) for h, _ in self.segments]
+        phi2, gam2 = mats[-1]
+        if len(mats) == 2:
+            phi1, gam1 = mats[0]
+        else:
+            phi1, gam1 = np.eye(8), np.zeros((8, 4))
+        self.M = np.zeros((8, 14))
+        self.M[:, :8] = phi2 @ phi1
+        self.M[:, 8:10] = phi2 @ gam1[:, :2]
+        self.M[:, 10:12] = gam2[:, :2]
+        self.M[:, 12:14] = phi2 @ gam1[:, 2:] + gam2[:, 2:]
+        act = [4, 5, 6, 7]
+        self._act1 = phi1[np.ix_(act, act)].tolist(), gam1[np.ix_(act, [0, 1])].tolist()
+        self._z = np.zeros(14)
         trim = math.radians(p.elevator_trim_deg)
         self.X = np.zeros(8)
         self.X[4] = self.X[6] = trim
@@ -373,13 +388,17 @@ class VireoPlant:
             self._mats[key] = _zoh(self.F, self.Gu, h)
         return self._mats[key]
 
-    def _safe(self, x: np.ndarray, u_l: float, u_r: float) -> bool:
-        for i, u in ((4, u_l), (6, u_r)):
-            e0 = abs(x[i] - u)
-            e1 = abs(x[i + 1])
-            if self.c_rate[0] * e0 + self.c_rate[1] * e1 > self.rate:
+    def _safe(self, act: list[float], u_l: float, u_r: float) -> bool:
+        """Whether neither servo, from ``act`` = [delta_l, delta_l', delta_r, delta_r'] with
+        constant inputs (u_l, u_r), can reach its rate or position limit (sup bounds)."""
+        cp0, cp1 = self.c_pos
+        cr0, cr1 = self.c_rate
+        for d, dd, u in ((act[0], act[1], u_l), (act[2], act[3], u_r)):
+            e0 = abs(d - u)
+            e1 = abs(dd)
+            if cr0 * e0 + cr1 * e1 > self.rate:
                 return False
-            span = self.c_pos[0] * e0 + self.c_pos[1] * e1
+            span = cp0 * e0 + cp1 * e1
             if u + span > self.hi or u - span < self.lo:
                 return False
         return True
@@ -411,12 +430,32 @@ class VireoPlant:
         hr.append(cmd_r)
         del hl[0], hr[0]
         n = len(hl)
+        st_l, st_r = self.stuck
+        inputs = [(hl[n - 1 - lag] if st_l is None else st_l, hr[n - 1 - lag] if st_r is None else st_r)
+                  for _, lag in self.segments]
         x = self.X
-        for h, lag in self.segments:
-            u_l = hl[n - 1 - lag] if self.stuck[0] is None else self.stuck[0]
-            u_r = hr[n - 1 - lag] if self.stuck[1] is None else self.stuck[1]
+        if not force_substeps:
+            act = x[4:8].tolist()
+            u1, u2 = inputs[0], inputs[-1]
+            if self._safe(act, *u1):
+                if len(inputs) == 2:
+                    a, g = self._act1
+                    mid = [a[i][0] * act[0] + a[i][1] * act[1] + a[i][2] * act[2] + a[i][3] * act[3]
+                           + g[i][0] * u1[0] + g[i][1] * u1[1] for i in range(4)]
+                    ok = self._safe(mid, *u2)
+                else:
+                    ok = True
+                if ok:
+                    z = self._z
+                    z[:8] = x
+                    z[8], z[9] = u1 if len(inputs) == 2 else (0.0, 0.0)
+                    z[10], z[11] = u2
+                    z[12], z[13] = v_g, p_g
+                    self.X = self.M @ z
+                    return
+        for (h, _), (u_l, u_r) in zip(self.segments, inputs, strict=True):
             u = np.array([u_l, u_r, v_g, p_g])
-            if not force_substeps and self._safe(x, u_l, u_r):
+            if not force_substeps and self._safe(x[4:8].tolist(), u_l, u_r):
                 phi, gam = self._mat(h)
                 x = phi @ x + gam @ u
             else:
