@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.signal import bessel, freqz_sos, sosfilt
 
-from groundfdi.methods.lateral_model import P, Actuator, LateralModel, design_model
+from groundfdi.methods.lateral_model import Actuator, LateralModel, P, design_model
 from groundfdi.methods.mmae import (
     DEG,
     MMAE,
