@@ -113,7 +113,7 @@ class VireoFlight:
 
     duration_s: float = 120.0
     seed: int = 1
-    sysid: int = 1
+    sysid: int = 3  # the vireo aircraft of configs/monitor.toml
     control_hz: float = 92.0  # controller and log rate of the paper's Vireo (Sect. 3.3.1)
     telemetry_hz: float = 92.0  # ATTITUDE / SERVO_OUTPUT_RAW rate; control_hz / integer (e.g. 46)
     nav_hz: float = 10.0  # NAV_CONTROLLER_OUTPUT
