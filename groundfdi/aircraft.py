@@ -304,8 +304,8 @@ class Router:
                 if msg.autopilot == MAV_AUTOPILOT_INVALID:
                     self.ignored["not_aircraft"] += 1
                     return []
-                self._new_aircraft(sysid)
-                return []
+                ac = self._new_aircraft(sysid)
+                return ac.handle(msg, recv_t, t_rel)
             if mtype not in CONTRACT_MESSAGES:
                 self.ignored["not_aircraft"] += 1
                 return []

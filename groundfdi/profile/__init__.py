@@ -272,4 +272,21 @@ def load_monitor_config(path: str | Path | None) -> MonitorConfig:
     p = Path(path)
     data = _read_toml(p)
     cfg = load_table(MonitorConfig, data, p)
+    # every profile named must exist and load, and the error names the config key
+    for key, profile in [("default_profile", cfg.default_profile)] + [
+        (f"aircraft.{k}.profile", e.profile) for k, e in cfg.aircraft.items()
+    ]:
+        try:
+            load_profile(_relative_to(profile, p))
+        except ProfileError as e:
+            raise ProfileError(p, key, f"a loadable profile ({e})", profile) from None
     return dataclasses.replace(cfg, path=str(p))
+
+
+def _relative_to(profile: str, config: Path) -> str:
+    """A profile path in a config is relative to the config's folder; a bare name is looked up."""
+    if profile.endswith(".toml") and not Path(profile).is_absolute():
+        cand = config.parent / profile
+        if cand.is_file():
+            return str(cand)
+    return profile
