@@ -79,10 +79,66 @@ def fit_weibull(x: np.ndarray, n_eff: float | None = None, conf: float = 0.99) -
     return WeibullFit(float(k), float(b), n, ne, (k - z * sk, k + z * sk), (b - z * sb, b + z * sb))
 
 
-def pooled_shape(flights: list[np.ndarray], scales: list[float]) -> WeibullFit:
-    """Shape k_w of all flights pooled after dividing each by its own scale b_w (Fig. 10)."""
+def fit_weibull_tail(x: np.ndarray, tail: float = 0.05, n_eff: float | None = None,
+                     conf: float = 0.99) -> WeibullFit:
+    """Weibull (43) fitted to the upper ``tail`` fraction of the sample only.
+
+    The samples below the (1 - tail) quantile u enter as left-censored at u, so the
+    MLE maximises  sum_{x_i > u} log f(x_i; b, k) + n_below log P(u; b, k).  The paper
+    notes that its GLRT output departs from the Weibull in the high end (Fig. 9); a
+    threshold for P_FA ~ 1e-5 is an extrapolation of the tail, so the tail is what is
+    fitted. Starts from ``scipy.stats.weibull_min.fit`` of the whole sample; the
+    confidence bounds come from the numerical Hessian of the censored likelihood scaled
+    to ``n_eff`` independent samples.
+    """
+    from scipy import optimize
+
+    x = np.asarray(x, dtype=float)
+    x = np.maximum(x[np.isfinite(x)], 1e-9)
+    n = x.size
+    u = float(np.quantile(x, 1.0 - tail))
+    hi = x[x > u]
+    n_lo = n - hi.size
+    k0, _, b0 = stats.weibull_min.fit(x, floc=0.0)
+    lhi = np.log(hi)
+
+    def nll(theta: np.ndarray) -> float:
+        lk, lb = theta
+        k, b = math.exp(lk), math.exp(lb)
+        z = (hi / b) ** k
+        ll_hi = hi.size * (lk - lb) + (k - 1.0) * float(np.sum(lhi - lb)) - float(z.sum())
+        pu = -math.expm1(-((u / b) ** k))
+        return -(ll_hi + n_lo * math.log(max(pu, 1e-300)))
+
+    r = optimize.minimize(nll, [math.log(k0), math.log(b0)], method="Nelder-Mead",
+                          options={"xatol": 1e-8, "fatol": 1e-10, "maxiter": 4000})
+    lk, lb = r.x
+    k, b = math.exp(lk), math.exp(lb)
+    # numerical Hessian in (log k, log b) for the bounds
+    h = 1e-4
+    H = np.zeros((2, 2))
+    for i in range(2):
+        for j in range(2):
+            e_i, e_j = np.eye(2)[i] * h, np.eye(2)[j] * h
+            H[i, j] = (nll(r.x + e_i + e_j) - nll(r.x + e_i - e_j) - nll(r.x - e_i + e_j)
+                       + nll(r.x - e_i - e_j)) / (4 * h * h)
+    ne = float(n if n_eff is None else max(min(n_eff, n), 2.0))
+    try:
+        cov = np.linalg.inv(H) * (n / ne)
+        sk, sb = math.sqrt(max(cov[0, 0], 0.0)), math.sqrt(max(cov[1, 1], 0.0))
+    except np.linalg.LinAlgError:
+        sk = sb = math.inf
+    z = stats.norm.ppf(0.5 + conf / 2)
+    return WeibullFit(k, b, n, ne, (k * math.exp(-z * sk), k * math.exp(z * sk)),
+                      (b * math.exp(-z * sb), b * math.exp(z * sb)))
+
+
+def pooled_shape(flights: list[np.ndarray], scales: list[float], tail: float | None = None,
+                 n_eff: float | None = None) -> WeibullFit:
+    """Shape k_w of all flights pooled after dividing each by its own scale b_w (Fig. 10);
+    with ``tail`` the pooled fit is ``fit_weibull_tail``."""
     pooled = np.concatenate([np.asarray(f, dtype=float) / b for f, b in zip(flights, scales, strict=True)])
-    return fit_weibull(pooled)
+    return fit_weibull(pooled, n_eff) if tail is None else fit_weibull_tail(pooled, tail, n_eff)
 
 
 def fit_weather_law(scales: list[float], index: list[float]) -> tuple[float, float, float]:
@@ -126,14 +182,16 @@ class WeatherFollowingThreshold:
 
 
 class RunningRMS:
-    """RMS of a signal about its own exponentially weighted mean, time constant ``tau`` [s].
+    """RMS of a signal about its own exponentially weighted mean: the mean follows with
+    time constant ``mean_tau`` [s] (a high-pass), the mean square is averaged over ``tau``.
 
     The disturbance index for the weather-following threshold: vertical specific
     force fluctuates with turbulence whatever the pitot reads.
     """
 
-    def __init__(self, tau: float) -> None:
+    def __init__(self, tau: float, mean_tau: float | None = None) -> None:
         self.tau = tau
+        self.mean_tau = tau if mean_tau is None else mean_tau
         self.mean = math.nan
         self.var = 0.0
 
@@ -141,10 +199,10 @@ class RunningRMS:
         if not math.isfinite(self.mean):
             self.mean = x
             return 0.0
-        w = min(max(dt, 0.0) / self.tau, 1.0)
+        dt = max(dt, 0.0)
         d = x - self.mean
-        self.mean += w * d
-        self.var += w * (d * d - self.var)
+        self.mean += min(dt / self.mean_tau, 1.0) * d
+        self.var += min(dt / self.tau, 1.0) * (d * d - self.var)
         return math.sqrt(self.var)
 
     @property

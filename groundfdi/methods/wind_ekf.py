@@ -24,7 +24,10 @@ numerical differentiation and sympy in ``tests/test_wind_ekf.py``):
     dh/dpsi_w = a v_g v_w sin(psi_w - psi_g) / D
     dh/da     = D
 
-The filter is the textbook EKF (11)-(16); its innovation (13) is the residual
+The filter is the textbook EKF (11)-(16), with two safeguards for gusty air (heavy-
+tailed, correlated innovations the random-walk model does not describe): the state
+correction uses the innovation clipped at ``innovation_clip`` standard deviations, and
+a is projected onto ``scale_bounds``. Its innovation (13), unclipped, is the residual
 R1 = v_pitot - a_hat D_hat (17, parentheses corrected). The random-walk intensities
 are given per second so the filter behaves the same at any telemetry rate:
 Q_k = diag(q) * dt.
@@ -76,6 +79,8 @@ class WindEKFTuning:
     q_wind_dir: float  # random-walk intensity of psi_w [rad^2/s]
     q_scale: float  # random-walk intensity of a [1/s]
     r_pitot: float  # pitot measurement noise variance R [m^2/s^2]
+    innovation_clip: float = math.inf  # state update uses y clipped to +-clip sqrt(S) (gust outliers)
+    scale_bounds: tuple[float, float] = (0.0, math.inf)  # a is projected onto this interval
 
 
 class WindEKF:
@@ -114,8 +119,11 @@ class WindEKF:
         S = float(H @ PHt) + self.tuning.r_pitot
         self.innovation_var = S
         K = PHt / S  # (14)
-        x += K * y  # (15)
+        lim = self.tuning.innovation_clip * math.sqrt(S)
+        x += K * min(max(y, -lim), lim)  # (15), robust: a gust is not a Gaussian outlier
         P -= np.outer(K, PHt)  # (16) (I - K H) P, P symmetric
+        lo, hi = self.tuning.scale_bounds
+        x[2] = min(max(x[2], lo), hi)
         self._normalise()
         return y
 
@@ -128,3 +136,47 @@ class WindEKF:
             J = np.array([-1.0, 1.0, 1.0])
             self.P *= np.outer(J, J)
         x[1] = wrap_pi(float(x[1]))
+
+
+class WindTriangleLS:
+    """Batch least-squares wind for starting the EKF (the EKF's linearisation cannot recover
+    from a wind guessed 180 degrees wrong, and the first straight leg cannot tell).
+
+    Squaring (5) with the pitot scale a known (calibrated) makes it linear in the wind
+    vector w = (w_n, w_e) and c = |w|^2:
+
+        -2 v_gn w_n - 2 v_ge w_e + c = (v_pitot / a)^2 - v_g^2,
+
+    one row per sample. ``add`` accumulates the normal equations; ``solve`` returns the
+    wind (speed, direction towards) and its standard deviation once the heading has
+    changed enough for the 3x3 system to be well conditioned.
+    """
+
+    def __init__(self) -> None:
+        self.ata = np.zeros((3, 3))
+        self.atb = np.zeros(3)
+        self.btb = 0.0
+        self.n = 0
+
+    def add(self, v_pitot: float, a: float, v_g: float, psi_g: float) -> None:
+        row = np.array([-2.0 * v_g * math.cos(psi_g), -2.0 * v_g * math.sin(psi_g), 1.0])
+        b = (v_pitot / a) ** 2 - v_g * v_g
+        self.ata += np.outer(row, row)
+        self.atb += row * b
+        self.btb += b * b
+        self.n += 1
+
+    def solve(self) -> tuple[float, float, float] | None:
+        """(v_w, psi_w, sigma_w) or None while the system is singular."""
+        if self.n < 10:
+            return None
+        try:
+            inv = np.linalg.inv(self.ata)
+        except np.linalg.LinAlgError:
+            return None
+        sol = inv @ self.atb
+        rss = max(self.btb - float(sol @ self.atb), 0.0)
+        var = rss / max(self.n - 3, 1)  # residual variance of the squared equation [m^4/s^4]
+        sigma_w = math.sqrt(max(var * (inv[0, 0] + inv[1, 1]), 0.0))
+        wn, we = float(sol[0]), float(sol[1])
+        return math.hypot(wn, we), math.atan2(we, wn), sigma_w

@@ -29,20 +29,21 @@ weather law and reset ellipse on fault-free logs and writes them into a profile 
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Iterator
-from dataclasses import dataclass, fields, replace
+from collections.abc import Iterable
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
 
+from ..atmosphere import G0 as G
 from ..atmosphere import RHO0, isa_density
 from ..events import Verdict
 from ..methods.glrt import PreWhitener, SlidingCauchyGLRT
 from ..methods.reset_test import ResetTest
 from ..methods.thrust_observer import ThrustModel, ThrustObserver, gain_lower_bound
 from ..methods.weibull_threshold import RunningRMS, WeatherFollowingThreshold, p_fa_per_decision
-from ..methods.wind_ekf import WindEKF, WindEKFTuning
+from ..methods.wind_ekf import WindEKF, WindEKFTuning, WindTriangleLS
 from ..pipeline import Pipeline, register
 from ..profile.schema import param
 from ..signals import SignalState
@@ -68,12 +69,16 @@ class AirspeedParams:
     q_wind_speed: float = param(1e-4, doc="random-walk intensity of the wind speed v_w", units="m^2/s^3", lo=0.0)
     q_wind_dir: float = param(1e-5, doc="random-walk intensity of the wind direction psi_w", units="rad^2/s",
                               lo=0.0)
-    q_scale: float = param(1e-9, doc="random-walk intensity of the pitot scale a", units="1/s", lo=0.0)
-    r_pitot: float = param(1.0, doc="pitot measurement noise variance R", units="m^2/s^2", lo=1e-6)
+    q_scale: float = param(0.0, doc="random-walk intensity of the pitot scale a", units="1/s", lo=0.0)
+    r_pitot: float = param(4.0, doc="pitot measurement noise variance R", units="m^2/s^2", lo=1e-6)
     scale0: float = param(1.0, doc="calibrated pitot scale a (6) the EKF starts from", lo=0.3, hi=2.0)
-    scale0_var: float = param(1e-4, doc="initial variance of a", lo=0.0)
+    scale0_var: float = param(1e-6, doc="initial variance of a (small: a is calibrated, and a free a "
+                                "trades against the wind in gusts)", lo=0.0)
     wind_speed0_var: float = param(25.0, doc="initial variance of v_w (starts at 0)", units="m^2/s^2", lo=0.0)
     wind_dir0_var: float = param(4.0, doc="initial variance of psi_w", units="rad^2", lo=0.0)
+    innovation_clip: float = param(2.5, doc="the EKF corrects with the innovation clipped at this many "
+                                   "standard deviations (robust to gusts)", lo=0.1)
+    scale_bound: float = param(0.25, doc="a_hat is projected onto scale0 +- this", lo=0.0)
     scale_guard: float = param(0.05, doc="|a_hat - scale0| beyond this counts as R1 evidence (leak guard)",
                                lo=0.0)
     # --- thrust observer (36)
@@ -87,16 +92,24 @@ class AirspeedParams:
     theta_guard: float = param(0.03, doc="|Theta_uu - theta_uu0| beyond this counts as R2 evidence", lo=0.0)
     two_parameter: bool = param(False, doc="use F_Ax of (28) with the aoa signal when it is present")
     # --- GLRT (39)-(42)
-    window: int = param(50, doc="GLRT window N", units="samples", lo=8, hi=1000)
+    block: int = param(12, doc="residual samples averaged into one GLRT sample (decimation: the residuals "
+                       "are coloured by gusts at the telemetry rate)", units="samples", lo=1, hi=1000)
+    window: int = param(20, doc="GLRT window N", units="blocks", lo=4, hi=1000)
     glrt_iterations: int = param(1, doc="warm-started scoring steps per sample", lo=1, hi=10)
     sample_interval_s: float = param(0.04, doc="nominal airspeed sample interval (per-hour rates)", units="s",
                                      lo=1e-3)
+    ar_order: int = param(2, doc="order p of the AR pre-whitening filters fitted by calibrate (0 = none)", lo=0,
+                          hi=10)
+    ar_max_sum: float = param(0.95, doc="calibrate shrinks AR coefficients so their sum stays below this "
+                              "(a near-unit root would whiten a bias away)", lo=0.0, hi=1.0)
     ar_r1: list[float] = param([0.0], doc="AR pre-whitening coefficients of R1 (Yule-Walker, fault-free)")
     ar_r2: list[float] = param([0.0], doc="AR pre-whitening coefficients of R2")
     ar_r3: list[float] = param([0.0], doc="AR pre-whitening coefficients of R3")
     # --- thresholds (43)-(44)
     pfa_per_hour: float = param(0.01, doc="target false alarms per flight hour per residual", units="1/h",
                                 lo=1e-9)
+    tail_fraction: float = param(0.05, doc="calibrate fits the Weibull to this upper tail of the statistic",
+                                 lo=1e-3, hi=1.0)
     threshold_mode: Literal["fixed", "weather"] = param(
         "weather", doc="fixed (44) or weather-following (scaled by the turbulence index)")
     weibull_k: list[float] = param([0.8, 0.8, 0.8], doc="Weibull shape k_w of the R1, R2, R3 GLRT (43)")
@@ -106,8 +119,9 @@ class AirspeedParams:
     weather_exponent: list[float] = param([0.0, 0.0, 0.0], doc="weather-law exponents kappa of R1, R2, R3")
     weather_ratio_lo: float = param(0.5, doc="lower clip of s/s_ref", lo=0.0)
     weather_ratio_hi: float = param(4.0, doc="upper clip of s/s_ref", lo=1.0)
-    weather_tau_s: float = param(30.0, doc="time constant of the turbulence index (RMS of az)", units="s",
-                                 lo=1.0)
+    weather_tau_s: float = param(60.0, doc="averaging time of the turbulence index", units="s", lo=1.0)
+    weather_mean_tau_s: float = param(2.0, doc="high-pass time constant of the turbulence index: RMS of "
+                                      "az + g cos(theta)/cos(phi) about its running mean", units="s", lo=0.05)
     # --- adaptation halt, alarm, isolation
     freeze_fraction: float = param(0.5, doc="freeze both estimators when a GLRT passes this fraction of its "
                                    "threshold", source=f"{HB} Sec. VIII (gamma_i/2)", lo=0.0, hi=1.0)
@@ -124,6 +138,10 @@ class AirspeedParams:
     # --- arming, staleness
     arm_delay_s: float = param(8.0, doc="in flight this long before decisions (the window fills meanwhile)",
                                units="s", lo=0.0)
+    wind_init_sigma: float = param(0.7, doc="the EKF starts (and R1 is armed) once the least-squares wind "
+                                   "triangle's wind is known to this 1-sigma", units="m/s", lo=0.01)
+    wind_init_max_s: float = param(600.0, doc="give up waiting for the wind and start the EKF at the current "
+                                   "least-squares wind after this long", units="s", lo=1.0)
     gps_max_age_s: float = param(1.5, doc="GPS older than this: inputs stale", units="s", lo=0.05)
     rpm_max_age_s: float = param(1.5, doc="engine speed older than this: inputs stale", units="s", lo=0.05)
     attitude_max_age_s: float = param(1.0, doc="attitude older than this: inputs stale", units="s", lo=0.05)
@@ -183,7 +201,9 @@ class AirspeedPipeline(Pipeline):
         p = params
         self._ias = profile.telemetry.airspeed_kind == "IAS"
         self._flight_speed = profile.airframe.in_flight_speed
-        self.ekf = WindEKF(WindEKFTuning(p.q_wind_speed, p.q_wind_dir, p.q_scale, p.r_pitot), (0.0, 0.0, p.scale0),
+        tuning = WindEKFTuning(p.q_wind_speed, p.q_wind_dir, p.q_scale, p.r_pitot, p.innovation_clip,
+                               (p.scale0 - p.scale_bound, p.scale0 + p.scale_bound))
+        self.ekf = WindEKF(tuning, (0.0, 0.0, p.scale0),
                            (p.wind_speed0_var, p.wind_dir0_var, p.scale0_var))
         self.observer = ThrustObserver(thrust_model(profile, p), gain=p.observer_gain,
                                        adaptation_gain=p.adaptation_gain, theta_uu=p.theta_uu0,
@@ -195,7 +215,7 @@ class AirspeedPipeline(Pipeline):
             phi[i, : len(c)] = c
         self.whitener = PreWhitener(phi)
         self.glrt = SlidingCauchyGLRT(3, p.window, p.glrt_iterations)
-        p_fa = p_fa_per_decision(p.pfa_per_hour, p.window * p.sample_interval_s)
+        p_fa = p_fa_per_decision(p.pfa_per_hour, p.window * p.block * p.sample_interval_s)
         weather = p.threshold_mode == "weather"
         self.gammas = [
             WeatherFollowingThreshold(p.weibull_b[i], p.weibull_k[i], p_fa, p.weather_ref,
@@ -203,10 +223,14 @@ class AirspeedPipeline(Pipeline):
                                       p.weather_ratio_hi)
             for i in range(3)
         ]
-        self.turbulence = RunningRMS(p.weather_tau_s)
+        self.turbulence = RunningRMS(p.weather_tau_s, p.weather_mean_tau_s)
         self.reset_test = ResetTest(2, p.reset_window, np.asarray(p.reset_axis_r), np.asarray(p.reset_axis_slope))
         self._alarm_idx = [RESIDUALS.index(r) for r in p.alarm_residuals]
         self._t_prev: float | None = None
+        self._wind_ok = False
+        self._wind_ls = WindTriangleLS()
+        #: calibration only: hold the estimators frozen regardless of the GLRTs
+        self.forced_freeze: bool | None = None
         self._t_az = -math.inf
         self._flying_since: float | None = None
         self._frozen_since: float | None = None
@@ -214,7 +238,9 @@ class AirspeedPipeline(Pipeline):
         self.diagnosis: str | None = None  # "airspeed_sensor" | "gps" | "propulsion"
         self._diag_since = 0.0
         self._fired: tuple[str, ...] = ()
-        self._raw = np.zeros((2, p.window))  # raw R1, R2 for the estimate
+        self._raw = np.zeros((2, p.window * p.block))  # raw R1, R2 for the estimate
+        self._acc = [0.0, 0.0, 0.0]  # block sums of R1, R2, R3
+        self._acc_n = 0
         self._raw_pos = 0
         self.series = {k: math.nan for k in (
             "r1", "r2", "r3", "glrt_r1", "glrt_r2", "glrt_r3", "gamma_r1", "gamma_r2", "gamma_r3",
@@ -245,6 +271,8 @@ class AirspeedPipeline(Pipeline):
         self.glrt.reset()
         self.reset_test.reset()
         self._raw_pos = 0
+        self._acc = [0.0, 0.0, 0.0]
+        self._acc_n = 0
         self._flying_since = None
 
     def _freeze(self, on: bool, t: float) -> None:
@@ -295,27 +323,55 @@ class AirspeedPipeline(Pipeline):
                 self.observer.initialise(v_pitot)
             dt = 0.0
 
-        # residuals (17), (37), (38)
-        r1 = self.ekf.step(v_pitot, vg, psig, dt)
+        # residuals (17), (37), (38); the EKF starts from the least-squares wind triangle
+        if not self._wind_ok:
+            ls = self._wind_ls
+            ls.add(v_pitot, p.scale0, vg, psig)
+            sol = ls.solve() if ls.n % 25 == 0 else None
+            if sol is not None and (sol[2] < p.wind_init_sigma or t - self._flying_since > p.wind_init_max_s):
+                ekf = self.ekf
+                ekf.x[:] = (sol[0], sol[1], p.scale0)
+                var = max(sol[2], 0.1) ** 2
+                ekf.P[:] = np.diag([var, var / max(sol[0], 1.0) ** 2, p.scale0_var])
+                self._wind_ok = True
+                self.glrt.reset()
+                self.whitener.reset()
+                self._acc = [0.0, 0.0, 0.0]
+                self._acc_n = 0
+        r1 = self.ekf.step(v_pitot, vg, psig, dt) if self._wind_ok else 0.0
         r2 = self.observer.step(v_pitot, n, pitch, rho, dt, alpha)
         r3 = r2 - r1
-        g = self.glrt.step(self.whitener(np.array((r1, r2, r3))))
+        acc = self._acc
+        acc[0] += r1
+        acc[1] += r2
+        acc[2] += r3
+        self._acc_n += 1
+        if self._acc_n >= p.block:
+            g = self.glrt.step(self.whitener(np.array(acc) / self._acc_n))
+            acc[0] = acc[1] = acc[2] = 0.0
+            self._acc_n = 0
+        else:
+            g = self.glrt.stat
         if "az" in val and tr["az"] > self._t_az:
-            self.turbulence.update(val["az"], tr["az"] - self._t_az if self._t_az > -math.inf else 0.0)
+            # vertical specific force minus the coordinated-flight load factor: gusts, not manoeuvres
+            az_gust = val["az"] + G * math.cos(pitch) / max(math.cos(val.get("roll", 0.0)), 0.5)
+            self.turbulence.update(az_gust, tr["az"] - self._t_az if self._t_az > -math.inf else 0.0)
             self._t_az = tr["az"]
         turb = self.turbulence.value
         gam = (self.gammas[0](turb), self.gammas[1](turb), self.gammas[2](turb))
         self._raw[0, self._raw_pos] = r1
         self._raw[1, self._raw_pos] = r2
-        self._raw_pos = (self._raw_pos + 1) % p.window
+        self._raw_pos = (self._raw_pos + 1) % self._raw.shape[1]
 
         armed = self.glrt.ready and t - self._flying_since >= p.arm_delay_s
+        arm1 = armed and self._wind_ok
         g1, g2, g3 = float(g[0]), float(g[1]), float(g[2])
-        scale_dev = abs(self.ekf.x[2] - p.scale0) > p.scale_guard
-        theta_dev = abs(self.observer.theta_uu - p.theta_uu0) > p.theta_guard
-        d = (armed and (g1 > gam[0] or scale_dev), armed and (g2 > gam[1] or theta_dev), armed and g3 > gam[2])
+        scale_dev = arm1 and abs(self.ekf.x[2] - p.scale0) > p.scale_guard
+        theta_dev = armed and abs(self.observer.theta_uu - p.theta_uu0) > p.theta_guard
+        d = (arm1 and (g1 > gam[0] or scale_dev), armed and (g2 > gam[1] or theta_dev), arm1 and g3 > gam[2])
         ff = p.freeze_fraction
-        half = armed and (g1 > ff * gam[0] or g2 > ff * gam[1] or g3 > ff * gam[2] or scale_dev or theta_dev)
+        half = (arm1 and (g1 > ff * gam[0] or g3 > ff * gam[2] or scale_dev)) or (
+            armed and (g2 > ff * gam[1] or theta_dev))
 
         # diagnosis (Table II) and reset to normal (47)-(48)
         if self.diagnosis is None:
@@ -341,7 +397,10 @@ class AirspeedPipeline(Pipeline):
         else:
             # adaptation halt at gamma_i/2 (Section VIII)
             frozen = self.ekf.frozen
-            if half and not frozen:
+            if self.forced_freeze is not None:
+                if self.forced_freeze != frozen:
+                    self._freeze(self.forced_freeze, t)
+            elif half and not frozen:
                 self._freeze(True, t)
             elif frozen and (not half or (self._frozen_since is not None
                                          and t - self._frozen_since > p.freeze_timeout_s)):
@@ -471,9 +530,187 @@ def run_stream(pipe: AirspeedPipeline, stream: SignalStream, record: Iterable[st
     return {k: np.asarray(v) for k, v in rec.items()}
 
 
-def _iter_fields(obj: Any) -> Iterator[str]:
-    return (f.name for f in fields(obj))
+def open_loop_params(p: AirspeedParams) -> AirspeedParams:
+    """``p`` with every decision disabled: no freeze, no guards, no alarm (calibration runs)."""
+    return replace(p, freeze_fraction=1.0, weibull_b=[1e12] * 3, threshold_mode="fixed", scale_guard=1e9,
+                   theta_guard=1e9)
 
 
-def with_params(pipe_params: AirspeedParams, **changes: Any) -> AirspeedParams:
-    return replace(pipe_params, **changes)
+_CAL_SERIES = ("r1", "r2", "r3", "glrt_r1", "glrt_r2", "glrt_r3", "a_hat", "theta_uu", "turbulence", "armed")
+
+
+def _rolling_line(t: np.ndarray, r: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Least-squares slope (47) and end-of-window level over every window of n samples."""
+    if t.size < n:
+        return np.zeros(0), np.zeros(0)
+    from numpy.lib.stride_tricks import sliding_window_view
+
+    tw = sliding_window_view(t, n)
+    tw = tw - tw[:, -1:]
+    rw = sliding_window_view(r, n)
+    st, sr = tw.sum(1), rw.sum(1)
+    den = n * (tw * tw).sum(1) - st * st
+    slope = (n * (tw * rw).sum(1) - st * sr) / np.where(den > 0, den, 1.0)
+    level = sr / n + slope * (0.0 - st / n)
+    return slope, level
+
+
+def _flight_scale(st: SignalStream, min_speed: float = 15.0) -> float:
+    """Pitot scale a of (6) of one flight: robust least squares of a |v_g - w| = v_pitot over
+    the whole flight with a constant wind w (soft-L1 loss for gusts)."""
+    from scipy.optimize import least_squares
+
+    t, names, idx, val = st
+    if not {"airspeed", "vn", "ve"} <= set(names):
+        return math.nan
+    ti = {n: t[idx == names.index(n)] for n in ("airspeed", "vn", "ve")}
+    vi = {n: val[idx == names.index(n)] for n in ("airspeed", "vn", "ve")}
+    tg = ti["vn"]
+    vp = np.interp(tg, ti["airspeed"], vi["airspeed"])
+    rho = np.full(tg.size, RHO0)
+    if "alt" in names:
+        alt = np.interp(tg, t[idx == names.index("alt")], val[idx == names.index("alt")])
+        rho = np.array([isa_density(h) for h in alt])
+    vp = vp * np.sqrt(RHO0 / rho)
+    vn, ve = vi["vn"], np.interp(tg, ti["ve"], vi["ve"])
+    ok = np.hypot(vn, ve) > min_speed
+    if ok.sum() < 100:
+        return math.nan
+    vn, ve, vp = vn[ok], ve[ok], vp[ok]
+
+    def res(z: np.ndarray) -> np.ndarray:
+        return z[2] * np.hypot(vn - z[0], ve - z[1]) - vp
+
+    sol = least_squares(res, [0.0, 0.0, 1.0], loss="soft_l1", f_scale=1.0)
+    return float(sol.x[2])
+
+
+def _block_means(x: np.ndarray, block: int) -> np.ndarray:
+    n = x.size // block
+    return x[: n * block].reshape(n, block).mean(axis=1)
+
+
+@dataclass
+class CalibrationResult:
+    values: dict[str, Any]  # "pipelines.airspeed.KEY" -> value
+    report: str
+    per_flight: list[dict[str, Any]]
+
+
+def calibrate_streams(streams: list[SignalStream], profile: Any, pfa_per_hour: float,
+                      params: AirspeedParams | None = None) -> CalibrationResult:
+    """Fit initial parameters, whitening, Weibull thresholds, weather law and reset ellipse
+    on fault-free signal streams (``calibrate`` on decoded logs; the benchmarks on simulated ones)."""
+    from ..methods.glrt import fit_ar
+    from ..methods.weibull_threshold import fit_weather_law, fit_weibull_tail, pooled_shape, threshold
+
+    base: AirspeedParams = params if params is not None else profile.pipelines["airspeed"]
+    # pass 1: open-loop residuals and the adaptive parameters the flights settle on
+    runs = []
+    for st in streams:
+        pipe = AirspeedPipeline(open_loop_params(replace(base, ar_r1=[0.0], ar_r2=[0.0], ar_r3=[0.0])), profile)
+        runs.append(run_stream(pipe, st, _CAL_SERIES))
+    armed = [r["armed"] > 0 for r in runs]
+    per_window = base.window * base.block
+    if not any(m.sum() > per_window * 10 for m in armed):
+        raise ValueError("calibrate: no log has enough flight (ground speed above flight speed) to calibrate on")
+    scale_f = [_flight_scale(st) for st in streams]
+    scale_f = [a for a in scale_f if math.isfinite(a)]
+    theta_f = [float(np.median(r["theta_uu"][m][m.sum() // 2:])) for r, m in zip(runs, armed, strict=True)
+               if m.any()]
+    scale0, theta0 = float(np.median(scale_f)), float(np.median(theta_f))
+    ar = {}
+    for k in ("r1", "r2", "r3"):
+        blocks = [_block_means(r[k][m], base.block) for r, m in zip(runs, armed, strict=True)]
+        phi = fit_ar(np.concatenate(blocks), base.ar_order)
+        total = float(np.sum(phi))
+        if total > base.ar_max_sum:
+            phi = phi * (base.ar_max_sum / total)
+        ar[k] = phi if phi.size else np.zeros(1)
+    # pass 2: the GLRT statistics with whitening and calibrated starting parameters
+    p2 = replace(base, scale0=scale0, theta_uu0=theta0, ar_r1=[float(x) for x in ar["r1"]],
+                 ar_r2=[float(x) for x in ar["r2"]], ar_r3=[float(x) for x in ar["r3"]])
+    runs = [run_stream(AirspeedPipeline(open_loop_params(p2), profile), st, _CAL_SERIES) for st in streams]
+    armed = [r["armed"] > 0 for r in runs]
+    keep = [i for i, m in enumerate(armed) if m.sum() > per_window * 10]
+    window_s = per_window * base.sample_interval_s
+    p_fa = p_fa_per_decision(pfa_per_hour, window_s)
+    per_flight: list[dict[str, Any]] = []
+    for i in keep:
+        r, m = runs[i], armed[i]
+        row: dict[str, Any] = {"flight": i, "hours": float(m.sum() * base.sample_interval_s / 3600.0),
+                               "turbulence": float(np.median(r["turbulence"][m]))}
+        for k in ("r1", "r2", "r3"):
+            x = r[f"glrt_{k}"][m]
+            row[k] = fit_weibull_tail(x, base.tail_fraction, n_eff=x.size / per_window)
+            row[f"max_{k}"] = float(x.max())
+        per_flight.append(row)
+    lines = [f"airspeed calibration on {len(keep)} flights, {sum(f['hours'] for f in per_flight):.2f} h "
+             f"in flight; target {pfa_per_hour:g} false alarms/h/residual -> P_FA {p_fa:.3g} per "
+             f"{window_s:g} s window (44)",
+             f"initial parameters: scale0 a = {scale0:.4f} (flights {min(scale_f):.4f}..{max(scale_f):.4f}), "
+             f"theta_uu0 = {theta0:.4f} (flights {min(theta_f):.4f}..{max(theta_f):.4f})",
+             "AR pre-whitening: " + ", ".join(f"{k} [{', '.join(f'{c:.3f}' for c in ar[k])}]" for k in ar)]
+    ks, bs, kappas = [], [], []
+    s_idx = [f["turbulence"] for f in per_flight]
+    s_ref = float(np.median(s_idx))
+    for k in ("r1", "r2", "r3"):
+        fits = [f[k] for f in per_flight]
+        x_all = [runs[i][f"glrt_{k}"][armed[i]] for i in keep]
+        pooled = pooled_shape(x_all, [f.b for f in fits], base.tail_fraction,
+                              n_eff=sum(x.size for x in x_all) / per_window)
+        b_ref, s_ref, kappa = fit_weather_law([f.b for f in fits], s_idx)
+        b_fixed = max(f.b for f in fits)
+        b_hi = max(f.b_ci[1] for f in fits)
+        ks.append(round(pooled.k, 4))
+        bs.append(round(b_fixed if base.threshold_mode == "fixed" else b_ref, 4))
+        kappas.append(round(kappa, 4))
+        lines.append(
+            f"{k.upper()}: pooled shape k_w = {pooled.k:.3f} [{pooled.k_ci[0]:.3f}, {pooled.k_ci[1]:.3f}] (99 %), "
+            f"per-flight b_w {min(f.b for f in fits):.3f}..{b_fixed:.3f} (upper 99 % bound {b_hi:.3f}); "
+            f"weather law b_w = {b_ref:.3f} (s/{s_ref:.3f})^{kappa:.2f}; "
+            f"fixed gamma = {threshold(b_fixed, pooled.k, p_fa):.2f}, at s_ref gamma = "
+            f"{threshold(b_ref, pooled.k, p_fa):.2f}; largest fault-free statistic "
+            f"{max(f[f'max_{k}'] for f in per_flight):.2f}")
+    # reset ellipse (48): 1.5 x the 99.9 % quantile of fault-free |level| and |slope|
+    ax_r, ax_s = [], []
+    for k in ("r1", "r2"):
+        lv, sl = [], []
+        for i in keep:
+            r, m = runs[i], armed[i]
+            slope, level = _rolling_line(r["t"][m], r[k][m], base.reset_window)
+            lv.append(np.abs(level))
+            sl.append(np.abs(slope))
+        ax_r.append(round(1.5 * float(np.quantile(np.concatenate(lv), 0.999)), 4))
+        ax_s.append(round(1.5 * float(np.quantile(np.concatenate(sl), 0.999)), 4))
+    lines.append(f"reset ellipse (48): R_t = {ax_r}, Rdot_t = {ax_s}")
+    pre = "pipelines.airspeed."
+    values: dict[str, Any] = {
+        pre + "scale0": round(scale0, 5), pre + "theta_uu0": round(theta0, 5),
+        pre + "ar_r1": [round(float(c), 5) for c in ar["r1"]], pre + "ar_r2": [round(float(c), 5) for c in ar["r2"]],
+        pre + "ar_r3": [round(float(c), 5) for c in ar["r3"]],
+        pre + "pfa_per_hour": pfa_per_hour, pre + "weibull_k": ks, pre + "weibull_b": bs,
+        pre + "weather_ref": round(s_ref, 5), pre + "weather_exponent": kappas,
+        pre + "reset_axis_r": ax_r, pre + "reset_axis_slope": ax_s,
+    }
+    return CalibrationResult(values, "\n".join(lines), per_flight)
+
+
+def calibrate(logs: list[Path], profile_path: Path, out_path: Path, pfa_per_hour: float) -> str:
+    """Fit the airspeed pipeline on fault-free ``logs`` and write a calibrated copy of the profile.
+
+    The whitening filters, the initial pitot scale and drag parameter, the Weibull
+    thresholds (44) (with the weather law), and the reset ellipse (48) are fitted;
+    every other line of the profile, comments included, is kept. Returns the report.
+    """
+    from ..profile import load_profile
+    from ..profile.edit import set_values
+
+    profile = load_profile(profile_path)
+    if "airspeed" not in profile.pipelines:
+        raise ValueError(f"{profile_path}: the profile does not run the airspeed pipeline")
+    streams = [log_stream(p, profile.telemetry) for p in logs]
+    res = calibrate_streams(streams, profile, pfa_per_hour)
+    set_values(profile_path, out_path, res.values, note=f"calibrated on {len(logs)} logs")
+    load_profile(out_path)  # the written profile must load (and pass the gain bound)
+    return res.report
