@@ -45,6 +45,11 @@ Choices that the paper leaves open, and why:
   FDI starts.
 - Measurements not renewed since the last step (a slower sensor) are left out of that step's
   update (their rows dropped), never re-used as if new.
+- ``rewind_s`` (our addition, 0 = the paper): at a new flag of sensor i, the state corrections
+  K[:, i] (gamma_i - f_hat_i) that its innovations made in the last ``rewind_s`` seconds are
+  subtracted from the state: the part of a slowly growing fault that the UKF update absorbed
+  before the detection, which the RTS-UKF would otherwise never give back (by (60) it does not
+  use sensor i again) and which would bias f_hat for the rest of the fault.
 """
 
 from __future__ import annotations
