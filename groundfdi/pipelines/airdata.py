@@ -19,9 +19,10 @@ tick's IMU message, so the filter step for IMU sample k runs when sample k+1 arr
 sample of latency) with the measurements stamped at or after sample k. A measurement not
 renewed since it was last used is left out of the update (a 10 Hz yaw is used at 10 Hz).
 
-Staleness: an IMU gap longer than ``max_gap_s`` or a measurement older than ``stale_after_s``
-makes the pipeline stale (no verdicts); when the inputs return the filter restarts with its
-initial measurement update. Verdicts are returned only after the initial update.
+Staleness: a required signal older than ``stale_after_s`` makes the pipeline stale (no
+verdicts, ``stale_reason`` names it); an IMU gap longer than ``max_gap_s`` (the pipeline is not
+called during it) restarts the filter. Either way it resumes with a new initial measurement
+update, and verdicts are returned only after it.
 
 ``calibrate`` fits T and eta to fault-free logs (``groundfdi calibrate --pipeline airdata``).
 """
