@@ -248,3 +248,26 @@ def test_stuck_fault_estimate_from_a_flight_with_pitch_activity() -> None:
     assert det.size and det[0] - 30 < 9.0
     assert pr[:, 1].max() < 0.5
     assert math.degrees(mm.stuck_position[1]) == pytest.approx(-6.0, abs=1.0)
+
+
+def test_end_to_end_through_a_tlog_replay(tmp_path: Any) -> None:
+    """Simulated tlog -> decoder (SERVO_OUTPUT_RAW PWM map) -> pipeline -> alarm events."""
+    import json
+
+    from groundfdi.replay import replay
+    from groundfdi.sim import simulate
+
+    log, truth_path = simulate("vireo_right_stuck_m5_level", tmp_path / "r5.tlog")
+    truth = json.loads(truth_path.read_text())["faults"][0]
+    result = replay(log, airframe="vireo", record_series=True)
+    (ac,) = result.report["aircraft"]
+    assert "elevons" in ac["pipelines"]
+    raised = [e for e in ac["events"] if e["state"] == "raised" and e["pipeline"] == "elevons"]
+    stuck = [e for e in raised if e["fault"].endswith("_elevon_stuck")]
+    assert stuck and stuck[0]["fault"] == truth["fault"] == "right_elevon_stuck"
+    assert truth["t_start"] <= stuck[0]["t"] <= truth["t_start"] + 9.0
+    assert stuck[0]["sensor"] == "elevon_right" and "position_deg" in stuck[0]["estimate"]
+    assert all(e["t"] >= truth["t_start"] for e in raised)
+    (series,) = result.series.values()
+    s = series["elevons"]
+    assert s["delay_states"][-1] == 4.0 and s["prob_right"][-1] > 0.5
