@@ -66,10 +66,10 @@ from .airdata_model import (
     measure,
     noise_matrix,
     propagate,
-    wrap_pi,
 )
 
 MODE_INIT, MODE_UKF, MODE_RTS = 0, 1, 2
+TWO_PI = 2.0 * math.pi
 MODE_NAMES = {MODE_INIT: "initialising", MODE_UKF: "UKF", MODE_RTS: "RTS-UKF"}
 
 
@@ -233,7 +233,7 @@ class AtsUkf:
         Xp, xp, Pp = self.time_update(u, dt)
         yh, Pxy, Pyy = self.output_prediction(Xp, xp, u)
         gamma = y - yh  # (40)
-        gamma[5] = wrap_pi(gamma[5])
+        gamma[5] = math.remainder(gamma[5], TWO_PI)  # yaw innovation wrapped to [-pi, pi]
         self.u_prev = u
         self.k += 1
         self.elapsed += dt
@@ -281,7 +281,7 @@ class AtsUkf:
             if rows.size:
                 Sir = Si[rows]  # F^T P_yy^-1
                 M = Sir[:, rows]  # F^T P_yy^-1 F
-                Pf = np.linalg.inv(M)  # (43)
+                Pf = 1.0 / M if M.size == 1 else np.linalg.inv(M)  # (43)
                 fh = Pf @ (Sir @ g)  # (41)-(42)
                 Kr = K[:, rows]  # K F
                 x -= Kr @ fh  # (45): x^- + K (gamma - F f_hat)
@@ -291,7 +291,7 @@ class AtsUkf:
         if cfg.rewind_s > 0:
             self._rewind(x, K, g, f_hat, obs, prev_flags)
         self.P = 0.5 * (P + P.T)
-        x[5] = wrap_pi(x[5])
+        x[5] = math.remainder(x[5], TWO_PI)
         self.x = x
         self.f_hat, self.f_std, self.gamma = f_hat, f_std, gamma
         flags = self.flags if self.mode != MODE_INIT else np.zeros(P_FAULTS, dtype=bool)

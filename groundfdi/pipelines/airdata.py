@@ -223,6 +223,7 @@ class AirdataPipeline(Pipeline):
     def __init__(self, params: AirdataParams, profile: Any) -> None:
         super().__init__(params, profile)
         self._ias = getattr(getattr(profile, "telemetry", None), "airspeed_kind", "TAS") == "IAS"
+        self._required = self.required_signals + (("rho",) if self._ias else ())
         self._tuning = params.tuning()
         self._config = params.config()
         self._vane = params.vane()
@@ -239,7 +240,7 @@ class AirdataPipeline(Pipeline):
 
     @property
     def required(self) -> tuple[str, ...]:
-        return self.required_signals + (("rho",) if self._ias else ())
+        return self._required
 
     @staticmethod
     def check_profile(params: AirdataParams, profile: Any) -> None:
@@ -253,7 +254,11 @@ class AirdataPipeline(Pipeline):
         lim = self.params.stale_after_s
         if self._t_first != self._t_first:
             self._t_first = t
-        for n in self.required:
+        tm = sig.time
+        lo = t - lim
+        if all(tm.get(n, -math.inf) >= lo for n in self._required):
+            return ""
+        for n in self._required:
             age = sig.age(n, t)
             if age > lim:
                 if age == math.inf and not self._ran and t - self._t_first < START_GRACE_S:
