@@ -271,3 +271,15 @@ def test_end_to_end_through_a_tlog_replay(tmp_path: Any) -> None:
     (series,) = result.series.values()
     s = series["elevons"]
     assert s["delay_states"][-1] == 4.0 and s["prob_right"][-1] > 0.5
+
+
+def test_too_slow_attitude_is_stale_not_a_crash(profile: Any) -> None:
+    """At 1 Hz the 5 rad/s Bessel filters would sit above the Nyquist frequency."""
+    pl = ElevonsPipeline(profile.pipelines["elevons"], profile)
+    sig = SignalState()
+    for k in range(60):
+        for name in SIGNALS:
+            sig.value[name] = 0.0
+            sig.time[name] = float(k)
+        assert pl.step(float(k), sig) == []
+    assert pl.stale and "too slow" in pl.stale_reason

@@ -211,6 +211,7 @@ class ElevonsPipeline(Pipeline):
         self.warm_until = math.inf
         self.need_init = True
         self.rebuilds = 0
+        self.unusable = ""
         self.probabilities = np.array(params.priors, float)
         self.series = {"select_probability": params.select_probability, "res_gate": params.gate,
                        "parity_threshold": params.parity_threshold}
@@ -249,8 +250,14 @@ class ElevonsPipeline(Pipeline):
         if c.dt == 0.0:
             c.intervals.append(interval)
             if len(c.intervals) >= self.params.rate_samples:
-                self._build(float(np.median(c.intervals)))
+                dt = float(np.median(c.intervals))
                 c.intervals.clear()
+                try:
+                    self._build(dt)
+                except ValueError as e:  # e.g. a Bessel cutoff above the Nyquist frequency
+                    self.unusable = f"ATTITUDE at {1.0 / dt:.1f} Hz is too slow ({e})"
+                    self.mmae = None
+                    c.dt = 0.0
             return
         c.running += 0.02 * (interval - c.running)
         if abs(c.running / c.dt - 1.0) > self.params.rate_tolerance:
@@ -288,6 +295,10 @@ class ElevonsPipeline(Pipeline):
             self.need_init = True
         self.stale = False
         self.stale_reason = ""
+        if self.unusable:
+            return self._stale(self.unusable)
+        if self.clock.dt == 0.0 and last is not None and gap > p.max_gap_s:
+            return self._stale(f"ATTITUDE at {1.0 / gap:.1f} Hz is too slow (interval above max_gap_s)")
         if self.clock.dt == 0.0 or self.mmae is None:
             return []  # measuring the sample rate
         val = sig.value
