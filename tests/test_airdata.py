@@ -257,3 +257,26 @@ def test_yaw_near_plus_minus_pi_wraps_cleanly(citation):
     ok = run.series["mode"] >= 1
     dpsi = (run.series["psi"][ok] - fl.x[ok, 5] + math.pi) % (2 * math.pi) - math.pi
     assert np.abs(dpsi).max() < 0.01
+
+
+def test_a_broken_covariance_restarts_the_filter(citation):
+    """Numerical breakdown (P not positive definite) must not crash the monitor: the filter
+    restarts with a new initial update and keeps running."""
+    prof, _ = citation
+    fl = sa.sample(sa.nominal_params(seed=20, duration_s=4.0))
+    P = pipeline_class("airdata")(prof.pipelines["airdata"], prof)
+    from groundfdi.signals import SignalState
+
+    sig = SignalState()
+    sigs = fl.signals()
+    broke = False
+    for k, tb in enumerate(fl.boot_s.tolist()):
+        for n in ("ax", "ay", "az", "gyro_x", "gyro_y", "gyro_z"):
+            sig.value[n], sig.time[n] = float(sigs[n][k]), tb
+        if k == 150 and P.filter is not None:
+            P.filter.P = -np.eye(6)
+            broke = True
+        P.step(tb, sig)
+        for n in ("airspeed", "aoa", "ssa", "roll", "pitch", "yaw"):
+            sig.value[n], sig.time[n] = float(sigs[n][k]), tb
+    assert broke and P.restarts == 1 and P.series["mode"] == 1.0

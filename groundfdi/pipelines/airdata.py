@@ -330,7 +330,13 @@ class AirdataPipeline(Pipeline):
         self._ran = True
         dt = te - self._t_epoch
         self._t_epoch = te
-        r = f.step(u, y, dt, avail)
+        try:
+            r = f.step(u, y, dt, avail)
+        except np.linalg.LinAlgError:  # covariance no longer positive definite: start again
+            self._restart()
+            self.restarts += 1
+            self.series["restarts"] = float(self.restarts)
+            return []
         s = self.series
         s["mode"] = float(r.mode)
         s.update(zip(STATE_SERIES, f.x.tolist(), strict=True))
