@@ -280,3 +280,23 @@ def test_a_broken_covariance_restarts_the_filter(citation):
         for n in ("airspeed", "aoa", "ssa", "roll", "pitch", "yaw"):
             sig.value[n], sig.time[n] = float(sigs[n][k]), tb
     assert broke and P.restarts == 1 and P.series["mode"] == 1.0
+
+
+def test_turbulent_flight_needs_and_gets_calibrated_thresholds(citation):
+    """Short seeded version of benchmarks/airdata_eval.py's turbulent hour: gusts of 0.3 m/s
+    make the paper's thresholds raise false alarms; T and eta fitted (0.01 / h) on two minutes
+    of another turbulent flight give none."""
+    prof, _ = citation
+    base = prof.pipelines["airdata"]
+    train = sa.sample(sa.long_flight_params(duration_s=120.0, seed=31))
+    run = drive(train, dataclasses.replace(base, threshold=[1e9, 1e9, 1e9]), prof)
+    ok = run.series["mode"] >= 1
+    C = np.column_stack([run.series[f"C_{s}"][ok] for s in ("V", "alpha", "beta")])
+    dC = np.column_stack([run.series[f"dC_{s}"][ok] for s in ("V", "alpha", "beta")])
+    T, eta = fit_thresholds(C, dC, 120.0 / 3600, 0.01, base.window, 0.01)
+    assert T[0] > base.threshold[0]  # turbulence: the paper's T_V is too tight
+    test = sa.sample(sa.long_flight_params(duration_s=120.0, seed=32))
+    paper = drive(test, base, prof)
+    assert sum(v.active for vs in paper.verdicts for v in vs) > 0
+    cal = drive(test, dataclasses.replace(base, threshold=T, eta=eta), prof)
+    assert not any(v.active for vs in cal.verdicts for v in vs)
