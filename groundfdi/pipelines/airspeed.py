@@ -29,6 +29,7 @@ weather law and reset ellipse on fault-free logs and writes them into a profile 
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Iterable
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -84,7 +85,7 @@ class AirspeedParams:
     # --- thrust observer (36)
     observer_gain: float = param(0.3, doc="observer gain L of (36); checked against the bound (63)",
                                  units="1/s", lo=0.0)
-    adaptation_gain: float = param(2e-4, doc="gain k of the parameter update (33) (the paper: 1, units dropped)",
+    adaptation_gain: float = param(2e-5, doc="gain k of the parameter update (33) (the paper: 1, units dropped)",
                                    units="s^3/m^2", lo=0.0)
     theta_uu0: float = param(0.0, doc="calibrated Theta_uu (29) the observer starts from", lo=-1.0, hi=1.0)
     theta_uua0: float = param(0.0, doc="calibrated Theta_uua (28), two-parameter form only", lo=-10.0, hi=10.0)
@@ -125,6 +126,8 @@ class AirspeedParams:
     # --- adaptation halt, alarm, isolation
     freeze_fraction: float = param(0.5, doc="freeze both estimators when a GLRT passes this fraction of its "
                                    "threshold", source=f"{HB} Sec. VIII (gamma_i/2)", lo=0.0, hi=1.0)
+    rollback_s: float = param(15.0, doc="on freezing, the estimators' parameters and wind go back to their values "
+                              "this long ago (before the fault had been learnt)", units="s", lo=0.0)
     freeze_timeout_s: float = param(60.0, doc="resume adaptation after this long frozen without a diagnosis",
                                     units="s", lo=1.0)
     alarm_residuals: list[str] = param(["r1", "r2"], doc="residuals whose H1 raises the airspeed_sensor alarm")
@@ -228,6 +231,8 @@ class AirspeedPipeline(Pipeline):
         self._alarm_idx = [RESIDUALS.index(r) for r in p.alarm_residuals]
         self._t_prev: float | None = None
         self._wind_ok = False
+        depth = max(1, math.ceil(p.rollback_s / (p.block * p.sample_interval_s)))
+        self._history: deque[tuple[np.ndarray, np.ndarray, float, float]] = deque(maxlen=depth)
         self._wind_ls = WindTriangleLS()
         #: calibration only: hold the estimators frozen regardless of the GLRTs
         self.forced_freeze: bool | None = None
@@ -273,9 +278,15 @@ class AirspeedPipeline(Pipeline):
         self._raw_pos = 0
         self._acc = [0.0, 0.0, 0.0]
         self._acc_n = 0
+        self._history.clear()
         self._flying_since = None
 
     def _freeze(self, on: bool, t: float) -> None:
+        if on and not self.ekf.frozen and self._history:
+            x, P, th1, th2 = self._history[0]  # oldest snapshot: before the fault was learnt
+            self.ekf.x[:] = x
+            self.ekf.P[:] = P
+            self.observer.theta_uu, self.observer.theta_uua = th1, th2
         self.ekf.frozen = self.observer.frozen = on
         self._frozen_since = t if on else None
 
@@ -348,6 +359,9 @@ class AirspeedPipeline(Pipeline):
         self._acc_n += 1
         if self._acc_n >= p.block:
             g = self.glrt.step(self.whitener(np.array(acc) / self._acc_n))
+            if not self.ekf.frozen:
+                obs = self.observer
+                self._history.append((self.ekf.x.copy(), self.ekf.P.copy(), obs.theta_uu, obs.theta_uua))
             acc[0] = acc[1] = acc[2] = 0.0
             self._acc_n = 0
         else:
