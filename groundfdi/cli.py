@@ -90,9 +90,12 @@ def cmd_simulate(a: argparse.Namespace) -> int:
         return 0
     if a.all:
         out_dir = Path(a.out_dir or "replay_logs")
-        for name in sorted(scen):
-            if not getattr(scen[name], "replay_log", True):
-                continue
+        manifest = out_dir / "MANIFEST"
+        names = sorted(scen)
+        if manifest.is_file():
+            names = [ln.split("#")[0].strip() for ln in manifest.read_text().splitlines()]
+            names = [n for n in names if n]
+        for name in names:
             log, truth = simulate(name, out_dir / f"{name}.tlog", a.seed)
             con.print(f"{log} ({log.stat().st_size / 1e6:.2f} MB), {truth.name}", highlight=False)
         return 0
@@ -168,7 +171,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", help="output .tlog path")
     s.add_argument("--seed", type=int)
     s.add_argument("--list", action="store_true", help="list the scenarios")
-    s.add_argument("--all", action="store_true", help="regenerate every replay log into --out-dir")
+    s.add_argument("--all", action="store_true",
+                   help="regenerate the logs listed in OUT_DIR/MANIFEST (default: every scenario)")
     s.add_argument("--out-dir", help="directory for --all (default replay_logs)")
     s.set_defaults(fn=cmd_simulate)
 
