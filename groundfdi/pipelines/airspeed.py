@@ -109,7 +109,7 @@ class AirspeedParams:
     # --- thresholds (43)-(44)
     pfa_per_hour: float = param(0.01, doc="target false alarms per flight hour per residual", units="1/h",
                                 lo=1e-9)
-    tail_fraction: float = param(0.05, doc="calibrate fits the Weibull to this upper tail of the statistic",
+    tail_fraction: float = param(0.2, doc="calibrate fits the Weibull to this upper tail of the statistic",
                                  lo=1e-3, hi=1.0)
     threshold_mode: Literal["fixed", "weather"] = param(
         "weather", doc="fixed (44) or weather-following (scaled by the turbulence index)")

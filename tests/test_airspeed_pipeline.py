@@ -1,0 +1,138 @@
+"""The ``airspeed`` pipeline on short seeded simulated flights (groundfdi.sim.banshee fast path),
+with the calibrated configs/banshee.toml. The long statistical version is
+benchmarks/airspeed_eval.py (docs/airspeed.md)."""
+
+from __future__ import annotations
+
+import io
+import math
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from airspeed_common import banshee, flight, run_flight  # noqa: E402
+
+from groundfdi.pipelines.airspeed import AirspeedPipeline, calibrate, run_stream, signal_stream  # noqa: E402
+from groundfdi.profile import ProfileError, load_profile  # noqa: E402
+from groundfdi.sim import banshee as sim  # noqa: E402
+
+SERIES = ("r1", "r2", "r3", "glrt_r1", "glrt_r2", "glrt_r3", "gamma_r1", "gamma_r2", "gamma_r3", "a_hat", "v_w",
+          "psi_w", "u_hat", "adapting")
+
+
+@pytest.fixture(scope="module")
+def prof():
+    return banshee()
+
+
+def test_profile_with_a_gain_below_the_bound_63_is_refused(tmp_path: Path) -> None:
+    text = (ROOT / "configs" / "banshee.toml").read_text().replace("observer_gain = 0.3", "observer_gain = 0.05")
+    p = tmp_path / "low_gain.toml"
+    p.write_text(text)
+    with pytest.raises(ProfileError, match=r"observer_gain.*bound \(63\) L >= 0\.2\d+"):
+        load_profile(p)
+
+
+def test_series_and_thresholds_are_exposed(prof) -> None:
+    o = run_flight(prof.pipelines["airspeed"], prof, flight(7, duration_s=120, turbulence="light"), record=True)
+    s = o.series
+    armed = s["armed"] > 0
+    assert armed.any()
+    for k in SERIES:
+        assert np.all(np.isfinite(s[k][armed])), k
+    assert set(AirspeedPipeline.thresholds.values()) <= set(s)
+    assert set(np.unique(s["adapting"][armed])) <= {0.0, 1.0}
+
+
+def test_fault_free_flight_raises_nothing(prof) -> None:
+    o = run_flight(prof.pipelines["airspeed"], prof, flight(4242, duration_s=600, turbulence="light"))
+    assert o.first == {}
+
+
+def test_pitot_step_is_detected_isolated_and_estimated(prof) -> None:
+    fp = flight(4243, duration_s=260, turbulence="very_light", faults=(sim.Fault("step", 180.0, 8.0),))
+    data = sim.run(fp)
+    pipe = AirspeedPipeline(prof.pipelines["airspeed"], prof)
+    seen = []
+
+    def on(t, verdicts):
+        for v in verdicts:
+            if v.active:
+                seen.append((t - fp.boot_offset_s, v))
+
+    run_stream(pipe, signal_stream(data.signals()), (), on_verdicts=on)
+    assert seen, "not detected"
+    t, v = seen[0]
+    assert 180.0 <= t <= 180.0 + 40.0
+    assert {x.fault for _, x in seen} == {"airspeed_sensor"}
+    assert v.estimate["error_mps"] == pytest.approx(8.0, abs=2.0)
+    assert "R1" in v.short and "R2" in v.short and v.short.startswith("+")
+    assert len(f"FDI AIRSPEED FAULT sys1 {v.short}") <= 50
+
+
+def test_missing_gps_makes_the_pipeline_stale_then_it_resumes(prof) -> None:
+    fp = flight(4244, duration_s=200, turbulence="none")
+    sig = sim.run(fp).signals()
+    off = fp.boot_offset_s
+    gap = (100.0 + off, 110.0 + off)
+    for k in ("groundspeed", "course"):
+        t, v = sig[k]
+        keep = (t < gap[0]) | (t > gap[1])
+        sig[k] = (t[keep], v[keep])
+    pipe = AirspeedPipeline(prof.pipelines["airspeed"], prof)
+    log = []
+    run_stream(pipe, signal_stream(sig), (), on_verdicts=lambda t, vs: log.append(
+        (t - off, pipe.stale, pipe.stale_reason, any(v.active for v in vs))))
+    stale = [r for r in log if r[1] and r[0] > 5.0]  # (before the first GPS fix it is stale too)
+    assert stale and all(101.0 <= r[0] <= 110.5 for r in stale)
+    assert "GPS" in stale[0][2]
+    assert not any(r[3] for r in log)  # missing data is never a fault
+    assert not log[-1][1]  # resumed
+
+
+def test_takeoff_with_a_partly_blocked_pitot_is_caught(prof) -> None:
+    fp = flight(4245, duration_s=200, turbulence="very_light", takeoff=True, faults=(sim.Fault("blocked", 0.0, 0.2),))
+    o = run_flight(prof.pipelines["airspeed"], prof, fp, record=True)
+    s = o.series
+    flying = np.flatnonzero(s["armed"] > 0)
+    assert flying.size and s["t"][flying[0]] < 60.0
+    assert "airspeed_sensor" in o.first
+
+
+def _write_tlog(path: Path, fp: sim.FlightParams) -> None:
+    from groundfdi.telemetry.encode import MavEmitter, TlogWriter
+
+    buf = io.BytesIO()
+    sim.fly(fp, MavEmitter(TlogWriter(buf), sysid=fp.sysid, compid=1))
+    path.write_bytes(buf.getvalue())
+
+
+def test_calibrate_fits_and_writes_a_loadable_profile(tmp_path: Path) -> None:
+    logs = []
+    for k, turb in enumerate(("none", "light")):
+        p = tmp_path / f"cal{k}.tlog"
+        _write_tlog(p, flight(4300 + k, duration_s=240, turbulence=turb))
+        logs.append(p)
+    out = tmp_path / "banshee.calibrated.toml"
+    report = calibrate(logs, ROOT / "configs" / "banshee.toml", out, 0.01)
+    assert "R1: pooled shape" in report and "99 %" in report
+    text = out.read_text()
+    assert "calibrated on 2 logs" in text
+    assert "# propulsion model (3)/(4)" in text  # comments kept
+    cal = load_profile(out).pipelines["airspeed"]
+    assert 0.9 < cal.scale0 < 1.1
+    assert all(k > 0 for k in cal.weibull_k) and all(b > 0 for b in cal.weibull_b)
+    assert cal.ar_r1 != [0.0]
+
+
+def test_alarm_rule_any_raises_on_r1_alone(prof) -> None:
+    p = replace(prof.pipelines["airspeed"], alarm_rule="any", alarm_residuals=["r1"])
+    fp = flight(4246, duration_s=240, turbulence="none", faults=(sim.Fault("step", 150.0, 6.0),))
+    o = run_flight(p, prof, fp)
+    assert o.first.get("airspeed_sensor", math.inf) < 150.0 + 40.0
