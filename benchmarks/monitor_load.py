@@ -160,7 +160,7 @@ def trial(n: int, recs: list[tuple[float, bytes]], tmp: Path, cpus: tuple[int, i
 
     asyncio.run(main())
     c = mon.links[0].counters
-    lat = np.array([x[1] for x in mon.stats.packet_latencies]) * 1e3
+    lat = np.frombuffer(mon.stats.packet_latency, dtype=float) * 1e3
     st = np.array(mon.stats.latencies) * 1e3
     k = max(1, lat.size // 5)
     out.update(

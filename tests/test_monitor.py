@@ -491,3 +491,74 @@ def test_end_to_end_through_mavproxy(frozen: Path, tmp_path: Path) -> None:
     # and forwarded it to the aircraft side
     assert any(t.startswith("FDI AIRSPEED FAULT sys1") for _s, _v, t, _g in statustexts(sim["s"].received))
 
+
+
+# ---------------------------------------------------------------------- stream links: TCP and serial
+def test_tcp_and_serial_links_feed_the_router(frozen: Path, tmp_path: Path) -> None:
+    """A TCP server (SITL-style) and a serial port (a pty standing in for a radio) as links:
+    frames split across reads still decode; replies go down the same stream."""
+    import os
+    import pty
+
+    from groundfdi.monitor.daemon import Monitor
+
+    frames = [b for _t, b in records(frozen)][:400]
+    blob = b"".join(frames)
+    got_back: list[bytes] = []
+
+    async def serve(reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+        for i in range(0, len(blob), 333):  # chunks that cut frames in two
+            writer.write(blob[i:i + 333])
+            await writer.drain()
+            await asyncio.sleep(0.001)
+        try:
+            got_back.append(await asyncio.wait_for(reader.read(4096), 3.0))
+        except TimeoutError:
+            pass
+        writer.close()
+
+    master, slave = pty.openpty()
+    tty_path = os.ttyname(slave)
+
+    async def body(mon: Monitor) -> None:
+        for i in range(0, len(blob), 251):
+            os.write(master, blob[i:i + 251])
+            await asyncio.sleep(0.002)
+        for _ in range(200):
+            if all(lk.counters.messages >= len(frames) for lk in mon.links):
+                break
+            await asyncio.sleep(0.02)
+        mon.send_heartbeat()
+        await asyncio.sleep(0.3)
+
+    async def main() -> Monitor:
+        server = await asyncio.start_server(serve, "127.0.0.1", 0)
+        port = server.sockets[0].getsockname()[1]
+        cfg = health_only_config(tmp_path)
+        mon = Monitor(cfg, [f"tcp:127.0.0.1:{port}", f"{tty_path},57600"], [], tmp_path / "a.jsonl")
+        try:
+            await with_monitor(mon, lambda: body(mon))
+        finally:
+            server.close()
+        return mon
+
+    try:
+        mon = asyncio.run(main())
+        from_tty = os.read(master, 4096) if _readable(master) else b""
+    finally:
+        os.close(master)
+        os.close(slave)
+    tcp, ser = mon.links
+    assert tcp.counters.messages == len(frames) and ser.counters.messages == len(frames)
+    assert tcp.counters.junk == 0 and ser.counters.junk == 0
+    assert sorted(mon.router.aircraft) == [1]
+    # our HEARTBEAT went down both streams
+    for data in (b"".join(got_back), from_tty):
+        mav = mavlink2.MAVLink(None)
+        assert any(m.get_type() == "HEARTBEAT" and m.get_srcSystem() == 254 for m in mav.parse_buffer(data) or [])
+
+
+def _readable(fd: int) -> bool:
+    import select
+
+    return bool(select.select([fd], [], [], 0.5)[0])

@@ -21,9 +21,11 @@ monitor started.
 from __future__ import annotations
 
 import asyncio
+import gc
 import math
 import os
 import time
+from array import array
 from collections import deque
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
@@ -57,8 +59,10 @@ class MonitorStats:
     #: seconds from a packet's reception (kernel time stamp where there is one) to the
     #: STATUSTEXT it caused being sent (real clock only)
     latencies: deque[float] = field(default_factory=lambda: deque(maxlen=100_000))
-    #: (receive time, seconds from reception to handled) of every packet, with ``measure``
-    packet_latencies: deque[tuple[float, float]] = field(default_factory=lambda: deque(maxlen=2_000_000))
+    #: receive times and seconds from reception to handled of every packet, with ``measure``
+    #: (flat arrays: millions of tuples would make the garbage collector pause the loop)
+    packet_recv: array = field(default_factory=lambda: array("d"))
+    packet_latency: array = field(default_factory=lambda: array("d"))
 
 
 class Monitor:
@@ -130,6 +134,8 @@ class Monitor:
 
     async def start(self) -> None:
         self.preload()
+        gc.collect()
+        gc.freeze()  # what start-up built (profiles, pipelines, imports) is never scanned again
         self.t0 = self.clock()  # event times count from here
         for link in self.links:
             await link.open()
@@ -223,7 +229,7 @@ class Monitor:
         t0 = self.t0
         handle = ac.handle
         measure = self._measure
-        lat = stats.packet_latencies
+        lat_t, lat_v = stats.packet_recv, stats.packet_latency
         now = time.time
         while True:
             item = await q.get()
@@ -242,7 +248,8 @@ class Monitor:
                 if events:
                     self.emit(events, recv_t)
                 if measure:
-                    lat.append((recv_t, now() - recv_t))
+                    lat_t.append(recv_t)
+                    lat_v.append(now() - recv_t)
             stats.processed += len(batch)
             if len(batch) > 1:
                 await asyncio.sleep(0)  # let the other aircraft and the readers in
