@@ -32,7 +32,24 @@ def citation():
     return prof, cold
 
 
-def _check_table(run, flight) -> None:
+def _raised(run, params) -> list:
+    from groundfdi.alarms import alarms_for
+
+    al = alarms_for(1, "airdata", params)
+    out = []
+    for k, vs in enumerate(run.verdicts):
+        out += [e for e in al.update(vs, False, "", float(run.t[k]), float(run.t[k])) if e.state == "raised"]
+    return out
+
+
+def _check_table(run, flight, params) -> None:
+    # one alarm per fault, raised within the simulator's allowance with the right kind
+    raised = _raised(run, params)
+    assert len(raised) == len(flight.params.faults)
+    for f in flight.params.faults:
+        (e,) = [e for e in raised if e.sensor == f.sensor and f.t_start <= e.t < f.t_end]
+        assert e.t - f.t_start <= sa.DETECT_WITHIN_S[f.kind]
+        assert e.estimate["kind"] == f.kind, (f.sensor, f.kind, e.estimate)
     sc = score(run, flight, grace_s=0.5)
     assert sc.false_seconds == {"airspeed": 0.0, "aoa": 0.0, "ssa": 0.0}, "isolation / false alarms"
     for f in sc.faults:
@@ -59,7 +76,7 @@ def test_table1_multiple_faults(citation):
     prof, cold = citation
     fl = sa.sample(sa.table1_params(seed=11))
     run = drive(fl, cold, prof)
-    _check_table(run, fl)
+    _check_table(run, fl, cold)
     # the initial measurement update from (52) is short and converges
     init = np.flatnonzero(run.series["mode"] == 0)
     assert init.size < 100
@@ -69,7 +86,7 @@ def test_table1_multiple_faults(citation):
 def test_table2_simultaneous_faults(citation):
     prof, cold = citation
     fl = sa.sample(sa.table2_params(seed=12))
-    _check_table(drive(fl, cold, prof), fl)
+    _check_table(drive(fl, cold, prof), fl, cold)
 
 
 def test_fault_free_nominal_flight_no_alarm(citation):

@@ -124,6 +124,18 @@ class TrendFit:
         now = mf + b * (self.t_last - self.t0 - mt)
         return mf, b, sb, now
 
+    def resid_var(self) -> float:
+        """Residual variance about the fitted line (NaN below 3 samples)."""
+        n = self.n
+        if n < 3:
+            return math.nan
+        mt, mf = self.st / n, self.sf / n
+        sxx = self.st2 - n * mt * mt
+        sxy = self.stf - n * mt * mf
+        syy = max(self.sf2 - n * mf * mf, 0.0)
+        b = sxy / sxx if sxx > 0 else 0.0
+        return max(syy - b * sxy, 0.0) / (n - 2)
+
     @property
     def span(self) -> float:
         return self.t_last - self.t0

@@ -117,15 +117,21 @@ class AirdataParams:
     drift_t: float = param(4.0, doc="slope t-statistic above which a fault is a drift", lo=0.0)
     drift_fraction: float = param(0.25, doc="and the slope explains at least this fraction of the fault",
                                   lo=0.0)
-    drift_min_span_s: float = param(0.4, doc="fault estimate span needed before a drift is called",
+    drift_min_span_s: float = param(0.5, doc="fault-estimate span needed before a kind is called",
                                     units="s", lo=0.0)
+    fit_ratio: float = param(1.5, doc="a line fits the fault estimate when its residual variance is "
+                             "at most this times the fault-free innovation variance", lo=1.0)
+    baseline_tau_s: float = param(10.0, doc="time constant of the fault-free innovation variance "
+                                  "(EWMA of C_ii while undetected)", units="s", lo=0.01)
+    classify_max_s: float = param(3.0, doc="a detection becomes an active verdict at the latest this "
+                                  "long after its start, kind known or not", units="s", lo=0.0)
     stale_after_s: float = param(0.5, doc="a measurement older than this makes the pipeline stale",
                                  units="s", lo=0.01)
     max_gap_s: float = param(0.5, doc="IMU gap after which the filter restarts", units="s", lo=0.01)
     meas_max_lag_s: float = param(0.05, doc="measurements older than this before the filter epoch are "
                                   "not used in its update", units="s", lo=0.0)
-    alarm_raise_s: float = param(0.5, doc="raise hysteresis (lets the kind be characterised)", units="s",
-                                 lo=0.0)
+    alarm_raise_s: float = param(0.0, doc="raise hysteresis (the verdict itself waits until the kind "
+                                 "is known)", units="s", lo=0.0)
     alarm_clear_s: float = param(2.0, doc="clear hysteresis", units="s", lo=0.0)
 
     def validate(self) -> None:
@@ -162,7 +168,16 @@ class AirdataParams:
 
 
 class _SensorTrack:
-    """OFC, trend fit and characterisation of one air-data sensor."""
+    """OFC, trend fit, characterisation and raise gating of one air-data sensor.
+
+    A detection episode starts at a rising D_i more than ``ofc_window_s`` after the previous
+    detection (the zero-crossing drop-outs of an oscillation stay in one episode). Its verdict
+    becomes active once the kind is known: an oscillation (OFC), or a line through f_hat that
+    fits (residual variance at most ``fit_ratio`` times the fault-free innovation variance, an
+    EWMA of C_ii while undetected) over at least ``drift_min_span_s`` with a decided bias or
+    drift (``characterise``), or at the latest ``classify_max_s`` after the episode's start.
+    The first half period of an oscillation does not fit a line, so its alarm is raised as
+    oscillatory; a slow drift waits until its slope is significant."""
 
     def __init__(self, i: int, p: AirdataParams) -> None:
         self.i = i
@@ -170,30 +185,61 @@ class _SensorTrack:
         self.ofc = OscillationDetector(p.ofc_threshold[i], p.ofc_window_s, p.ofc_excursions, p.ofc_hold_s)
         self.trend = TrendFit()
         self.detected = False
+        self.baseline = math.nan
+        self._t_prev = math.nan
+        self._t_last_d = -math.inf
+        self.episode_start = math.nan
+        self.classified = False
 
-    def update(self, t: float, flag: bool, f_hat: float, f_bar: float) -> bool:
+    def update(self, t: float, flag: bool, f_hat: float, f_bar: float, C: float) -> bool:
+        p = self.p
         ofc = self.ofc.update(t, f_bar)
         d = flag or ofc
         if d and not self.detected:
             self.trend.reset(t)
+            if t - self._t_last_d > p.ofc_window_s:
+                self.episode_start = t
+                self.classified = False
         if flag:
             self.trend.add(t, f_hat)
+        if d:
+            self._t_last_d = t
+        elif C == C:
+            if self.baseline != self.baseline:
+                self.baseline = C
+            else:
+                a = min(1.0, (t - self._t_prev) / p.baseline_tau_s)
+                self.baseline += a * (C - self.baseline)
+        self._t_prev = t
         self.detected = d
+        if d and not self.classified:
+            self.classified = (
+                ofc or t - self.episode_start >= p.classify_max_s
+                or (self.trend.span >= p.drift_min_span_s and self.trend.n > 3
+                    and self.trend.resid_var() <= p.fit_ratio * self.baseline
+                    and self.characterise()[1]))
         return d
 
-    def characterise(self) -> dict[str, Any]:
+    def characterise(self) -> tuple[dict[str, Any], bool]:
+        """(estimate, whether the kind is decided). A drift needs a slope t-statistic above
+        ``drift_t`` that explains at least ``drift_fraction`` of the fault; a bias needs the
+        slope's upper 3-sigma bound to explain less than that fraction; otherwise it is too
+        early to tell (reported as a bias)."""
         i, p = self.i, self.p
         units = "m/s" if i == 0 else "rad"
         if self.ofc.active:
             return {"kind": "oscillatory", "magnitude": self.ofc.amplitude, "units": units,
-                    "period_s": self.ofc.period}
+                    "period_s": self.ofc.period}, True
         mean, b, sb, now = self.trend.fit()
         span = self.trend.span
-        if (span >= p.drift_min_span_s and math.isfinite(sb) and abs(b) > p.drift_t * sb
-                and abs(b) * span >= p.drift_fraction * abs(now)):
-            return {"kind": "drift", "magnitude": now, "units": units, "rate": b,
-                    "rate_units": units + "/s" if i else "m/s^2"}
-        return {"kind": "bias", "magnitude": mean, "units": units}
+        if span >= p.drift_min_span_s and math.isfinite(sb):
+            if abs(b) > p.drift_t * sb and abs(b) * span >= p.drift_fraction * abs(now):
+                return {"kind": "drift", "magnitude": now, "units": units, "rate": b,
+                        "rate_units": units + "/s" if i else "m/s^2"}, True
+            decided = (abs(b) + 3.0 * sb) * span < p.drift_fraction * abs(mean)
+        else:
+            decided = False
+        return {"kind": "bias", "magnitude": mean, "units": units}, decided
 
 
 def _fmt(i: int, est: dict[str, Any]) -> tuple[str, str]:
@@ -357,13 +403,13 @@ class AirdataPipeline(Pipeline):
         out: list[Verdict] = []
         mode = MODE_NAMES[r.mode]
         for i, tr in enumerate(self._tracks):
-            d = tr.update(te, flags[i], fh[i], fb[i])
+            d = tr.update(te, flags[i], fh[i], fb[i], C[i])
             suf = SERIES_SUFFIX[i]
             ofc = tr.ofc.active
             s["D_" + suf] = float(d)
             s["OFC_" + suf] = float(ofc)
-            if d:
-                est = tr.characterise()
+            if d and tr.classified:
+                est = tr.characterise()[0]
                 part, short = _fmt(i, est)
                 msg = (f"{SENSORS[i]} sensor fault, {part} (C={C[i]:.3g} > T={self._T[i]:.3g}"
                        + (", oscillation" if ofc else "") + ")")
