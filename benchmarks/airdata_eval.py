@@ -60,21 +60,29 @@ def tables(prof, params, seeds: list[int], label: str) -> list[str]:
             run = drive(fl, params, prof)
             sc = score(run, fl, grace_s=0.5)
             false_s += sum(sc.false_seconds.values())
-            alarms_total += len(_alarms(run, params))
+            al = _alarms(run, params)
+            alarms_total += len(al)
             for f in sc.faults:
+                hit = [(t, k) for t, s, k in al if s == f.sensor and f.t_start <= t < f.t_end]
+                f.alarm = hit[0] if hit else (math.nan, "")  # type: ignore[attr-defined]
                 rows.setdefault((tab, f.sensor, f.kind, f.t_start), []).append(f)
     out = [f"**{label}** ({len(seeds)} seeds each; delay = first D_i after onset; estimate error = "
            "f_bar - f over the flagged samples, mean ± std)", "",
-           "| table | sensor | kind | onset [s] | delay mean / max [s] | kind right | estimate error |",
-           "|---|---|---|---|---|---|---|"]
+           "| table | sensor | kind | onset [s] | detection delay mean / max [s] | alarm delay max [s] "
+           "| kind right (end / alarm) | estimate error |",
+           "|---|---|---|---|---|---|---|---|"]
     for (tab, sensor, kind, t0), fs in rows.items():
         d = np.array([f.delay_s for f in fs])
         u, k = UNIT[sensor]
         m = np.mean([f.est_err_mean for f in fs]) * k
         s = np.mean([f.est_err_std for f in fs]) * k
         delay = "missed" if np.isnan(d).any() else f"{d.mean():.2f} / {d.max():.2f}"
-        out.append(f"| {tab} | {sensor} | {kind} | {t0:.0f} | {delay} | "
-                   f"{sum(f.kind_at_end == kind for f in fs)}/{len(fs)} | {m:+.3f} ± {s:.3f} {u} |")
+        ad = np.array([f.alarm[0] - t0 for f in fs])
+        adelay = "missed" if np.isnan(ad).any() else f"{ad.max():.2f}"
+        ka = sum(f.alarm[1] == kind for f in fs)
+        out.append(f"| {tab} | {sensor} | {kind} | {t0:.0f} | {delay} | {adelay} | "
+                   f"{sum(f.kind_at_end == kind for f in fs)}/{len(fs)} / {ka}/{len(fs)} "
+                   f"| {m:+.3f} ± {s:.3f} {u} |")
     out += ["", f"Detection outside the fault windows (+0.5 s): {false_s:.2f} s in total; "
             f"alarms raised (alarm manager, raise {params.alarm_raise_s} s / clear "
             f"{params.alarm_clear_s} s): {alarms_total} for {9 * len(seeds)} faults.", ""]
