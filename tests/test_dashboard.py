@@ -147,3 +147,39 @@ def test_live_dashboard_loop_refreshes_and_rings(mon: tuple[Monitor, FakeClock])
     out = buf.getvalue()
     assert "\x07" in out  # the bell, for the unacknowledged alarm
     assert "FDI AIRSPEED FAULT sys1" in out
+
+
+def test_dashboard_in_a_terminal_quits_on_q(tmp_path: Path) -> None:
+    """`groundfdi monitor` with its dashboard on a real (pseudo) terminal: it draws, reads
+    single keys, and `q` leaves cleanly with the terminal restored."""
+    import os
+    import pty
+    import select
+    import subprocess
+    import sys
+    import time
+
+    master, slave = pty.openpty()
+    proc = subprocess.Popen([sys.executable, "-m", "groundfdi.cli", "monitor", "--connect", "udpin:127.0.0.1:0",
+                             "--config", str(ROOT / "configs" / "monitor.toml"),
+                             "--alarm-log", str(tmp_path / "a.jsonl"), "--duration", "60"],
+                            stdin=slave, stdout=slave, stderr=slave, close_fds=True,
+                            env={**os.environ, "COLUMNS": "100", "LINES": "30", "TERM": "xterm-256color"})
+    os.close(slave)
+    out = b""
+    try:
+        deadline = time.time() + 40
+        while b"waiting for telemetry" not in out and time.time() < deadline:
+            if select.select([master], [], [], 0.2)[0]:
+                try:
+                    out += os.read(master, 65536)
+                except OSError:
+                    break
+        assert b"waiting for telemetry" in out and b"groundfdi" in out
+        os.write(master, b"q")
+        rc = proc.wait(timeout=20)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        os.close(master)
+    assert rc == 0

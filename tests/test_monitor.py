@@ -562,3 +562,36 @@ def _readable(fd: int) -> bool:
     import select
 
     return bool(select.select([fd], [], [], 0.5)[0])
+
+
+def test_a_burst_goes_through_the_aircraft_queues_in_order(frozen: Path, tmp_path: Path) -> None:
+    """A radio catching up: a whole flight of two aircraft arrives at once. The reader
+    drains the socket into the aircraft queues, the workers take turns, nothing is lost or
+    reordered, and the alarms are those of the flight."""
+    from groundfdi.monitor.daemon import Monitor
+
+    two = write_flight(tmp_path / "two.tlog", Flight(duration=14.0, freeze_airspeed_at=4.0, sysids=(1, 2),
+                                                     gcs_statustext=False))
+    frames = [b for _t, b in records(two)]
+    mon = Monitor(health_only_config(tmp_path), ["udpin:127.0.0.1:0"], [], tmp_path / "a.jsonl")
+
+    async def body() -> None:
+        tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            for b in frames:
+                tx.sendto(b, mon.links[0].local_address)
+        finally:
+            tx.close()
+        for _ in range(300):
+            if mon.stats.processed >= len(frames) and not mon.backlog():
+                break
+            await asyncio.sleep(0.02)
+
+    asyncio.run(with_monitor(mon, body))
+    assert mon.links[0].counters.messages == len(frames) == mon.stats.processed
+    assert mon.stats.max_backlog > 0  # the queues were used
+    for s in (1, 2):
+        link = mon.router.aircraft[s].link
+        assert link.out_of_order == 0 and link.duplicates == 0
+    ev = read_jsonl(tmp_path / "a.jsonl")
+    assert frozen_raised(ev, 1) and frozen_raised(ev, 2)

@@ -62,7 +62,11 @@ def cmd_monitor(a: argparse.Namespace) -> int:
     out = Console() if a.no_dashboard else Console(stderr=True)
     mon = Monitor(cfg, connect, a.statustext_out if a.statustext_out else None, a.alarm_log,
                   allow_remote=a.allow_remote, sinks=_headless_sinks(out) if a.no_dashboard else ())
-    return asyncio.run(run_monitor(mon, dashboard=not a.no_dashboard, duration=a.duration, console=out))
+    try:
+        return asyncio.run(run_monitor(mon, dashboard=not a.no_dashboard, duration=a.duration, console=out))
+    except OSError as e:  # a port in use, a serial device that is not there
+        Console(stderr=True).print(f"[bold red]error:[/] {e}", highlight=False)
+        return 2
 
 
 def _headless_sinks(console: Console) -> list[Any]:

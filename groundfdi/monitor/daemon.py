@@ -1,10 +1,12 @@
 """The live monitor: links in, the same Router/Aircraft as replay, alarms out.
 
-asyncio, one thread. Per link a reader (``links.Link``: datagram protocol,
-stream reader, or a serial thread handing bytes to the loop) parses frames
-and calls ``Monitor.dispatch``; messages of a known aircraft go to that
-aircraft's bounded queue, drained by its own worker task, which calls
-``Aircraft.handle`` exactly as replay does. A housekeeping task steps the
+asyncio, one thread. Per link a reader (``links.Link``: a UDP socket drained by
+a loop reader, a stream reader, or a serial thread handing bytes to the loop)
+parses frames and calls ``Monitor.dispatch``. A message of an aircraft with
+nothing waiting is handled at once (``Aircraft.handle``, exactly as replay
+does); in a burst (the reader finds many datagrams waiting) messages go to
+their aircraft's bounded queue, drained by that aircraft's own worker task, so
+the socket is emptied first and the aircraft take turns. A housekeeping task steps the
 periodic pipelines of silent aircraft (``Aircraft.tick``) and watches for link
 loss; a heartbeat task sends our HEARTBEAT at 1 Hz on every link and output.
 
@@ -184,12 +186,18 @@ class Monitor:
         sysid = msg.get_srcSystem()
         q = self._queues.get(sysid)
         if q is not None:
+            if link is not None:
+                self._note_link(sysid, link)
+            if q.empty() and (link is None or not link.burst):
+                # nothing waiting: handle it now, in order, without a trip through the queue
+                # (half the per-message cost); in a burst the reader drains the socket first
+                # and the aircraft workers take turns
+                self._handle(self.router.aircraft[sysid], msg, recv_t)
+                return
             if q.qsize() >= self._queue_max:
                 self.stats.queue_dropped += 1
                 return
             q.put_nowait((msg, recv_t))
-            if link is not None:
-                self._note_link(sysid, link)
             return
         try:
             events = self.router.route(msg, recv_t, recv_t - self.t0)
@@ -224,13 +232,25 @@ class Monitor:
         self._queues[ac.sysid] = q
         self._tasks.append(asyncio.create_task(self._worker(ac, q), name=f"sys{ac.sysid}"))
 
-    async def _worker(self, ac: Aircraft, q: asyncio.Queue[tuple[Any, float]]) -> None:
+    def _handle(self, ac: Aircraft, msg: Any, recv_t: float) -> None:
+        """One message through its aircraft's pipelines (exactly as replay), alarms out."""
         stats = self.stats
-        t0 = self.t0
-        handle = ac.handle
-        measure = self._measure
-        lat_t, lat_v = stats.packet_recv, stats.packet_latency
-        now = time.time
+        try:
+            events = ac.handle(msg, recv_t, recv_t - self.t0)
+        except Exception:
+            stats.handle_errors += 1
+            return
+        stats.processed += 1
+        if events:
+            self.emit(events, recv_t)
+        if self._measure:
+            stats.packet_recv.append(recv_t)
+            stats.packet_latency.append(time.time() - recv_t)
+
+    async def _worker(self, ac: Aircraft, q: asyncio.Queue[tuple[Any, float]]) -> None:
+        """Drains the aircraft's queue when messages arrive faster than they are handled."""
+        stats = self.stats
+        handle = self._handle
         while True:
             item = await q.get()
             n = q.qsize()
@@ -240,19 +260,8 @@ class Monitor:
             for _ in range(min(n, 255)):
                 batch.append(q.get_nowait())
             for msg, recv_t in batch:
-                try:
-                    events = handle(msg, recv_t, recv_t - t0)
-                except Exception:
-                    stats.handle_errors += 1
-                    continue
-                if events:
-                    self.emit(events, recv_t)
-                if measure:
-                    lat_t.append(recv_t)
-                    lat_v.append(now() - recv_t)
-            stats.processed += len(batch)
-            if len(batch) > 1:
-                await asyncio.sleep(0)  # let the other aircraft and the readers in
+                handle(ac, msg, recv_t)
+            await asyncio.sleep(0)  # let the other aircraft and the readers in
 
     def backlog(self) -> int:
         return sum(q.qsize() for q in self._queues.values())

@@ -29,6 +29,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import math
+import os
 import sys
 import time
 from typing import Any
@@ -429,9 +430,10 @@ async def run_dashboard(mon: Any, stop: asyncio.Event, duration: float | None = 
 
             def on_key() -> None:
                 with contextlib.suppress(OSError):
-                    data = sys.stdin.read(1)
+                    data = os.read(fd, 64).decode("utf-8", "replace")  # unbuffered: no key waits
+                    for key in data:
+                        handle_key(mon, key, stop)
                     if data:
-                        handle_key(mon, data, stop)
                         live.update(dash, refresh=True)
 
             loop.add_reader(fd, on_key)

@@ -48,6 +48,7 @@ _SO_TIMESTAMPNS = 35  # Linux SO_TIMESTAMPNS(_OLD) == SCM_TIMESTAMPNS; Python do
 _TIMESPEC = struct.Struct("@qq")
 _CMSG_SPACE = socket.CMSG_SPACE(_TIMESPEC.size)
 DRAIN_MAX = 1024  # datagrams read per wake-up of a UDP link before the loop runs other work
+BURST = 8  # datagrams waiting in one wake-up that make it a burst (see ``Link.burst``)
 _SIGNING_EPOCH = 1_420_070_400  # 2015-01-01, the MAVLink 2 signing timestamp epoch
 
 
@@ -132,6 +133,9 @@ class Link:
         self._thread: threading.Thread | None = None
         self._closing = False
         self.local_address: Address = None
+        #: set while the reader drains a burst (more than ``BURST`` datagrams waiting): the
+        #: monitor then queues messages for the aircraft workers instead of handling them inline
+        self.burst = False
 
     # ------------------------------------------------------------------ open/close
     async def open(self) -> None:
@@ -352,7 +356,10 @@ class _UdpSocket:
         kernel_ts = self.kernel_ts
         recvmsg = self.sock.recvmsg
         recv = self.sock.recvfrom
-        for _ in range(DRAIN_MAX):
+        link.burst = False
+        for i in range(DRAIN_MAX):
+            if i == BURST:
+                link.burst = True  # the loop is behind: queue for the aircraft workers, drain the socket first
             try:
                 if kernel_ts:
                     data, anc, _flags, addr = recvmsg(65536, _CMSG_SPACE)
