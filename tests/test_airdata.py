@@ -317,3 +317,28 @@ def test_turbulent_flight_needs_and_gets_calibrated_thresholds(citation):
     assert sum(v.active for vs in paper.verdicts for v in vs) > 0
     cal = drive(test, dataclasses.replace(base, threshold=T, eta=eta), prof)
     assert not any(v.active for vs in cal.verdicts for v in vs)
+
+
+def test_clock_going_back_restarts(citation):
+    prof, _ = citation
+    fl = sa.sample(sa.nominal_params(seed=22, duration_s=3.0))
+    P = pipeline_class("airdata")(prof.pipelines["airdata"], prof)
+    from groundfdi.signals import SignalState
+
+    sig = SignalState()
+    sigs = fl.signals()
+
+    def feed(times: list[float]) -> None:
+        for k, tb in enumerate(times):
+            for n in ("ax", "ay", "az", "gyro_x", "gyro_y", "gyro_z"):
+                sig.value[n], sig.time[n] = float(sigs[n][k]), tb
+            P.step(tb, sig)
+            for n in ("airspeed", "aoa", "ssa", "roll", "pitch", "yaw"):
+                sig.value[n], sig.time[n] = float(sigs[n][k]), tb
+
+    feed([100.0 + 0.01 * k for k in range(150)])
+    assert P.series["mode"] == 1.0 and P.restarts == 0
+    feed([5.0 + 0.01 * k for k in range(3)])  # rebooted: boot clock from 5 s
+    assert P.restarts == 1 and P.series["mode"] == 0.0
+    feed([5.0 + 0.01 * k for k in range(150)][3:])
+    assert P.series["mode"] == 1.0 and not P.stale

@@ -191,6 +191,14 @@ class _SensorTrack:
         self.episode_start = math.nan
         self.classified = False
 
+    def restart(self) -> None:
+        """Filter restarted: forget the detection state (the fault-free baseline stays)."""
+        self.ofc.reset()
+        self.detected = False
+        self.classified = False
+        self._t_last_d = -math.inf
+        self._t_prev = math.nan
+
     def update(self, t: float, flag: bool, f_hat: float, f_bar: float, C: float) -> bool:
         p = self.p
         ofc = self.ofc.update(t, f_bar)
@@ -208,7 +216,8 @@ class _SensorTrack:
             if self.baseline != self.baseline:
                 self.baseline = C
             else:
-                a = min(1.0, (t - self._t_prev) / p.baseline_tau_s)
+                dt = t - self._t_prev if self._t_prev == self._t_prev else 0.0
+                a = min(1.0, dt / p.baseline_tau_s)
                 self.baseline += a * (C - self.baseline)
         self._t_prev = t
         self.detected = d
@@ -317,14 +326,19 @@ class AirdataPipeline(Pipeline):
         self.filter = None
         self._pend = None
         self._t_epoch = math.nan
+        self._last_used = dict.fromkeys(OUTPUTS, -math.inf)
+        self.series["mode"] = float(MODE_INIT)
         for tr in self._tracks:
-            tr.ofc.reset()
-            tr.detected = False
+            tr.restart()
 
     def step(self, t: float, sig: SignalState) -> list[Verdict]:
         p: AirdataParams = self.params
         if self._pend is not None and t <= self._pend[0]:
-            return []  # duplicate or out-of-order IMU sample
+            if t < self._pend[0] - 1.0:  # the clock went back (reboot): start again
+                self._restart()
+                self.restarts += 1
+            else:
+                return []  # duplicate or out-of-order IMU sample
         reason = self._stale_reason(t, sig)
         if reason == "waiting":
             return []
