@@ -1,4 +1,5 @@
-"""Vireo lateral simulator: model, actuator, delay, controller, faults, logs."""
+"""Vireo simulator: lateral (16)/(17) and longitudinal (15) model, actuator, delay,
+controllers, turbulence, faults, logs."""
 
 from __future__ import annotations
 
@@ -15,7 +16,13 @@ from pymavlink import mavutil
 from groundfdi.sim import T0_UNIX, load_scenarios, simulate
 from groundfdi.sim.vireo import (
     A_LAT,
+    A_LON,
     B_LAT2,
+    B_LON,
+    IX_Q,
+    IX_U,
+    IX_W,
+    NX,
     PWM_CHANNEL_LEFT,
     PWM_CHANNEL_RIGHT,
     PWM_SIGN,
@@ -28,6 +35,8 @@ from groundfdi.sim.vireo import (
     VireoRun,
     dryden_gusts,
     dryden_lateral,
+    dryden_vertical,
+    dryden_vertical_gust,
     scenario_params,
     simulate_vireo,
     van_loan,
@@ -45,7 +54,7 @@ def _open_loop(p: VireoFlight, n: int, k0: int, dl: float, dr: float, force: boo
     """Plant states at each tick; commands step from trim to (dl, dr) at tick k0."""
     plant = VireoPlant(p)
     trim = math.radians(p.elevator_trim_deg)
-    xs = np.empty((n + 1, 8))
+    xs = np.empty((n + 1, NX))
     xs[0] = plant.X
     for k in range(n):
         cl, cr = (dl, dr) if k >= k0 else (trim, trim)
@@ -55,19 +64,24 @@ def _open_loop(p: VireoFlight, n: int, k0: int, dl: float, dr: float, force: boo
 
 
 def _continuous_reference(p: VireoFlight, t: np.ndarray, t_switch: float, dl: float, dr: float) -> np.ndarray:
-    """Independent RK integration of the continuous 8-state model with the input switching
-    from trim to (dl, dr) at t_switch (command time + delay); no limits reached."""
+    """Independent RK integration of the continuous 11-state model (lateral (16)/(17),
+    servos, short period (15) on the surface elevator minus trim, speed u coupled through
+    Z_u = -2g/V) with the input switching from trim to (dl, dr) at t_switch (command time +
+    delay); no limits reached, no gusts, no gravity forcing."""
     w, z = p.actuator_omega, p.actuator_zeta
     trim = math.radians(p.elevator_trim_deg)
 
     def f(tt: float, x: np.ndarray, ul: float, ur: float) -> np.ndarray:
-        dx = np.empty(8)
+        dx = np.empty(11)
         dx[:4] = A_LAT @ x[:4] + B_LAT2 @ np.array([x[4], x[6]])
         dx[4], dx[5] = x[5], w * w * (ul - x[4]) - 2 * z * w * x[5]
         dx[6], dx[7] = x[7], w * w * (ur - x[6]) - 2 * z * w * x[7]
+        dx[8:10] = A_LON @ x[8:10] + B_LON * (0.5 * (x[4] + x[6]) - trim)
+        dx[9] += -2 * 9.80665 / p.airspeed * x[10]
+        dx[10] = p.x_u * x[10]
         return dx
 
-    x0 = np.zeros(8)
+    x0 = np.zeros(11)
     x0[4] = x0[6] = trim
     before = t[t <= t_switch]
     after = t[t > t_switch]
@@ -324,7 +338,7 @@ def test_log_size_within_budget(right_m5_level: tuple[Path, Path]) -> None:
 
 def _decode(log: Path) -> dict[str, list]:
     m = mavutil.mavlink_connection(str(log), dialect="ardupilotmega")
-    out: dict[str, list] = {"servo": [], "att": [], "first": None}
+    out: dict[str, list] = {"servo": [], "att": [], "first": None, "hud": [], "gpi": []}
     order: list[tuple[str, int]] = []
     while True:
         msg = m.recv_match(blocking=False)
@@ -339,8 +353,12 @@ def _decode(log: Path) -> dict[str, list]:
                                  getattr(msg, f"servo{PWM_CHANNEL_RIGHT}_raw")))
             order.append(("S", msg.time_usec / 1000))
         elif typ == "ATTITUDE":
-            out["att"].append((ts, msg.time_boot_ms / 1e3, msg.roll, msg.rollspeed))
+            out["att"].append((ts, msg.time_boot_ms / 1e3, msg.roll, msg.rollspeed, msg.pitch, msg.pitchspeed))
             order.append(("A", msg.time_boot_ms))
+        elif typ == "VFR_HUD":
+            out["hud"].append((ts, msg.alt, msg.climb, msg.throttle))
+        elif typ == "GLOBAL_POSITION_INT":
+            out["gpi"].append((ts, msg.alt / 1e3, msg.relative_alt / 1e3, msg.vz / 100.0))
     out["order"] = order
     return out
 
@@ -385,6 +403,20 @@ def test_stuck_elevon_visible_in_decoded_log(right_m5_level: tuple[Path, Path], 
     np.testing.assert_allclose(c["elevon_left"], np.radians(left), atol=1e-12)
     np.testing.assert_allclose(c["elevon_right"], np.radians(right), atol=1e-12)
     np.testing.assert_allclose(run.t_boot, att[:, 1], atol=5e-4)
+    np.testing.assert_array_equal(c["pitch"], att[:, 4])
+    np.testing.assert_array_equal(c["q"], att[:, 5])
+    np.testing.assert_allclose(att[:, 4], run["pitch_true"], atol=6 * 0.2 * DEG)  # theta + noise
+    # altitude and climb: VFR_HUD (4 Hz) and GLOBAL_POSITION_INT (5 Hz) carry the true h
+    # of their sample, the same in both; NED vz = -climb
+    p = run.params
+    for rows, col_alt, col_climb, sign in ((d["hud"], 1, 2, 1.0), (d["gpi"], 1, 3, -1.0)):
+        a = np.array(rows, float)
+        j = np.rint((a[:, 0] - d["first"]) * p.telemetry_hz).astype(int)
+        np.testing.assert_allclose(a[:, col_alt], p.alt_amsl + run["alt_true"][j], atol=2e-3)
+        np.testing.assert_allclose(sign * a[:, col_climb], run["climb_true"][j], atol=0.006)
+    gpi = np.array(d["gpi"], float)
+    np.testing.assert_allclose(gpi[:, 2] - gpi[:, 1], p.height_agl - p.alt_amsl, atol=2e-3)
+    assert np.ptp(gpi[:, 1]) > 1.0  # the stuck elevon lifts it a few metres
     assert [f.to_dict() for f in run.faults] == json.loads(truth.read_text())["faults"]
 
 
@@ -417,3 +449,130 @@ def test_project_decoder_with_the_vireo_profile_reads_what_was_simulated(
     gv = np.asarray(got["roll_cmd"][1])
     assert 0.9 * 10 * run.t[-1] < gv.size < 1.1 * 10 * run.t[-1]
     assert set(np.round(gv, 6)) <= set(np.round(c["roll_cmd"], 6))
+
+
+# --- longitudinal: short period (15), pitch / altitude loops, vertical gust -------------
+
+
+def test_symmetric_elevator_step_follows_the_short_period_model() -> None:
+    """Both elevons +1 deg (trailing edge down) open loop: [q, w] are G_lon (15) behind the
+    servo and the 0.05 s delay; checked against scipy.signal.lsim of the continuous
+    G_lon G_a (an independent integration); steady state -A_lon^-1 B_lon d_e; the lateral
+    states do not move (delta_a = 0)."""
+    import scipy.signal
+
+    p = _calm()
+    T = 1.0 / p.control_hz
+    trim = math.radians(p.elevator_trim_deg)
+    de = 1.0 * DEG
+    k0, n = 10, int(4 * p.control_hz)
+    xs, plant = _open_loop(p, n, k0, trim + de, trim + de)
+    assert plant.substepped == 0
+    assert np.abs(xs[:, :4]).max() < 1e-15  # round-off of the composed exponential only
+    assert np.abs(xs[:, IX_U]).max() < 1e-15  # no gravity forcing in the bare plant
+    # continuous G_lon G_a: x = [q, w, delta, delta'], input = actuator command - trim
+    w, z = p.actuator_omega, p.actuator_zeta
+    a = np.zeros((4, 4))
+    a[:2, :2] = A_LON
+    a[:2, 2] = B_LON
+    a[2, 3] = 1.0
+    a[3, 2:] = [-w * w, -2 * z * w]
+    b = np.array([[0.0], [0.0], [0.0], [w * w]])
+    sys = scipy.signal.StateSpace(a, b, np.eye(4), np.zeros((4, 1)))
+    t = np.arange(n + 1) * T
+    t_sw = k0 * T + p.delay_s
+    tt = np.linspace(0.0, t[-1] - t_sw, 200_001)
+    _, y, _ = scipy.signal.lsim(sys, np.full(tt.size, de), tt, interp=False)
+    after = t > t_sw
+    ref_q = np.interp(t[after] - t_sw, tt, y[:, 0])
+    ref_w = np.interp(t[after] - t_sw, tt, y[:, 1])
+    np.testing.assert_allclose(xs[after, IX_Q], ref_q, atol=2e-5 * np.abs(ref_q).max())
+    np.testing.assert_allclose(xs[after, IX_W], ref_w, atol=2e-5 * np.abs(ref_w).max())
+    assert np.abs(xs[~after, IX_Q]).max() < 1e-15
+    # sign: trailing edge down pitches nose down (B_lon[0] = -185.7), w goes negative
+    assert xs[k0 + 20, IX_Q] < -0.02
+    x_ss = -np.linalg.solve(A_LON, B_LON * de)
+    np.testing.assert_allclose(xs[-1, [IX_Q, IX_W]], x_ss, rtol=1e-4)
+    assert x_ss[0] == pytest.approx(-3.54 * de, rel=0.01)  # (q / delta_e)_ss = -3.54 /s
+
+
+def test_pitch_loop_holds_altitude_in_calm_air() -> None:
+    """Rectangular pattern in calm air (sensor noise on): altitude within +-1.5 m of the
+    start (measured -0.94 .. +0.27 m), airspeed within 0.5 m/s of trim, the attitude
+    tracks the pitch command, and the turns fly with the nose higher (extra lift)."""
+    run = simulate_vireo(_calm(duration_s=120.0))
+    s = run.signals
+    assert np.abs(s["alt_true"]).max() < 1.5
+    assert np.abs(s["u"]).max() < 0.5
+    turn, level = s["phase"] == 1, s["phase"] == 0
+    assert turn.sum() > 3 * 92 and level.sum() > 50 * 92
+    e = np.degrees(s["pitch_true"] - s["pitch_cmd"])
+    assert np.sqrt(np.mean(e[level] ** 2)) < 0.5
+    assert s["pitch_true"][turn].mean() > s["pitch_true"][level].mean() + 0.3 * DEG
+    # the symmetric command moves into the turns (feed-forward and loop), not only trim
+    de = (s["elevon_left_cmd"] + s["elevon_right_cmd"]) / 2
+    assert de[turn].mean() < de[level].mean() - 1.0 * DEG
+    # climb is the derivative of the altitude (same truth), altitude measured with noise
+    dh = np.gradient(s["alt_true"], run.t)
+    np.testing.assert_allclose(dh[1:-1], s["climb_true"][1:-1], atol=0.02)
+    assert np.std(s["altitude"] - s["alt_true"]) == pytest.approx(0.1, rel=0.1)
+
+
+def test_altitude_step_settles() -> None:
+    """Closed-loop altitude response: a disturbance-free start 3 m below the command
+    (a 3 m step) settles within 0.3 m in 20 s without more than 30 % overshoot."""
+    p = _calm(duration_s=30.0, roll_schedule=((0.0, 0.0),), altitude_cmd_m=3.0)
+    run = simulate_vireo(p)
+    h = run["alt_true"]
+    assert h.max() < 3.0 * 1.3
+    assert np.abs(h[run.t > 20.0] - 3.0).max() < 0.3
+
+
+def test_vertical_dryden_filter_and_sequence() -> None:
+    f, gw, c, qc, sc = dryden_vertical(15.4, 60.0, "light")
+    assert sc["sigma_w"] == pytest.approx(0.1 * 15 * 0.514444) and sc["L_w"] == pytest.approx(60.0)
+    pc = scipy.linalg.solve_continuous_lyapunov(f, -gw @ gw.T * qc)
+    assert (c @ pc @ c.T)[0, 0] == pytest.approx(sc["sigma_w"] ** 2, rel=1e-9)
+    p = VireoFlight(turbulence="light")
+    g = dryden_vertical_gust(p, 92 * 3600, np.random.default_rng(3))
+    # 1 h is ~900 correlation times L_w/V: sample std within 8 %
+    assert g.std() == pytest.approx(sc["sigma_w"], rel=0.08)
+    assert not dryden_vertical_gust(VireoFlight(turbulence="none"), 100, np.random.default_rng(3)).any()
+    assert not dryden_vertical_gust(VireoFlight(vertical_gust=False), 100, np.random.default_rng(3)).any()
+
+
+def test_symmetric_command_activity_in_light_turbulence() -> None:
+    """The pitch loop works the symmetric command against the vertical gusts: on the
+    straight legs of a 5 min light-turbulence flight std(delta_e command) is 0.6 deg
+    (seed 4; calm air 0.12 deg), altitude stays within 5 m and airspeed within 2 m/s."""
+    light = simulate_vireo(VireoFlight(duration_s=300.0, seed=4, turbulence="light"))
+    calm = simulate_vireo(VireoFlight(duration_s=300.0, seed=4, turbulence="none"))
+    stds = []
+    for run in (light, calm):
+        s = run.signals
+        de = np.degrees((s["elevon_left_cmd"] + s["elevon_right_cmd"]) / 2)
+        stds.append(de[s["phase"] == 0].std())
+    assert 0.3 < stds[0] < 1.5
+    assert stds[1] < 0.25 and stds[0] > 3 * stds[1]
+    s = light.signals
+    assert np.abs(s["alt_true"]).max() < 5.0 and np.abs(s["u"]).max() < 2.0
+    assert np.degrees(s["pitch_true"]).std() > 1.0  # the gusts do pitch it
+
+
+def test_stuck_elevon_also_disturbs_pitch(right_m5_run: VireoRun) -> None:
+    """Right elevon stuck at -5 deg in a level leg: the roll loop brings the healthy
+    elevon to about the stuck one, so the surface elevator goes from the -1 deg trim to
+    about -5 deg; the nose comes up and the aircraft settles slower (the trim speed of the
+    new elevator, with the total-energy throttle) a few metres higher."""
+    run = right_m5_run
+    s = run.signals
+    f = run.faults[0]
+    pre = (run.t > f.t_start - 3) & (run.t < f.t_start)
+    post = run.t > f.t_start + 10
+    de = np.degrees((s["elevon_left_pos"] + s["elevon_right_pos"]) / 2)
+    assert abs(de[pre].mean() + 1.0) < 1.0
+    assert abs(de[post].mean() - f.magnitude) < 0.5
+    assert s["u"][post].mean() < -1.5
+    win = (run.t > f.t_start) & (run.t < f.t_start + 3)
+    assert np.degrees(s["pitch_true"][win]).max() > np.degrees(s["pitch_true"][pre]).max() + 3.0
+    assert np.abs(s["alt_true"]).max() < 20.0

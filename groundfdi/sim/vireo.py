@@ -23,11 +23,18 @@ tick (0.05 s = 4.6 ticks at 92 Hz), so each tick is two exact zero-order-hold st
 actuator could touch its rate or position limit inside a segment, that segment is
 integrated in sub-steps of at most ``max_substep_s`` with the limits applied after each.
 
-Longitudinal motion is not simulated: pitch is the trim attitude theta0 = atan(0.0683)
-(from the phi row of A_lat) and q is the coordinated-turn kinematic rate r tan(phi). The
-symmetric elevon part carries the pitch trim (-1 deg, the centre of the paper's tolerable
-stuck range [-7, +5] deg, Sect. 2.2) plus a turn feed-forward from the short-period model
-(15). A stuck elevon therefore acts on the lateral model only through delta_a.
+Longitudinal plant: the short-period model G_lon of (15), x = [q, w] (pitch rate, body
+vertical velocity perturbation), driven by the *surface* elevator delta_e = (delta_l +
+delta_r)/2 - delta_e,trim (so a stuck elevon also pitches), by the Dryden vertical gust w_g
+(air-relative w - w_g) and, held over each tick, by the gravity terms of the full
+equations that the short-period model leaves out: g (cos theta cos phi - cos theta0) on w'
+and -g (sin theta - sin theta0) on u'. The paper gives only the short period; a speed
+perturbation u with Z_u = -2 g / V0 (lift ~ V^2 at constant alpha) and a speed damping X_u
+(drag and propeller thrust lapse at fixed throttle, ``x_u``) is added so that a new
+elevator position (a stuck elevon) has a trim at a new airspeed. theta' = q cos phi - r
+sin phi, h' = u sin theta - w_b cos phi cos theta - v sin phi cos theta are integrated per
+tick. A cascaded pitch-attitude PI + altitude-hold PID sets delta_e (``simulate_vireo``).
+The lateral model (16) stays the 15.4 m/s one whatever the airspeed.
 
 ``simulate_vireo(params)`` is the fast path (numpy arrays at the telemetry rate);
 ``fly(params, emitter)`` runs the same simulation and emits the MAVLink messages. Both
@@ -68,6 +75,8 @@ A_LON = np.array([[-5.487, -12.86], [13.85, -5.688]])
 B_LON = np.array([-185.7, -24.52])
 #: pitch-rate per elevator at steady state of (15): q_ss / delta_e = -C A^-1 B [1/s]
 Q_PER_ELEVATOR = float(-np.linalg.solve(A_LON, B_LON)[0])
+#: vertical-gust column of (15): the aerodynamic w column acts on w - w_g
+G_WGUST = -A_LON[:, 1]
 #: trim pitch attitude: the phi row of A_lat is phi' = p + tan(theta0) r
 THETA0 = math.atan(0.0683)
 #: gust input columns: air-relative side velocity v - v_g (rows v, p, r of column v) and
@@ -148,9 +157,31 @@ class VireoFlight:
     roll_cmd_rate_deg_s: float = 30.0
     #: (t_start [s], phi_cmd [deg]) pairs, piecewise constant; if given, replaces the pattern
     roll_schedule: tuple[tuple[float, float], ...] = ()
+    # longitudinal: speed mode (not in the paper) and pitch / altitude loops
+    x_u: float = -0.4  # speed damping u'/u [1/s]: drag -2g/(V L/D), L/D ~ 8, plus thrust lapse
+    k_q: float = 0.01  # pitch-rate damping [rad per rad/s]
+    k_theta: float = 0.4  # pitch-attitude error -> elevator [rad/rad]
+    k_i_theta: float = 0.3  # integral of the pitch error -> elevator [rad per rad s]
+    pitch_integrator_limit_deg: float = 5.0
+    k_h: float = 0.03  # altitude error -> pitch command [rad/m]
+    k_hdot: float = 0.02  # climb rate -> pitch command [rad per m/s]
+    k_i_h: float = 0.003  # integral of the altitude error -> pitch command [rad per m s]
+    altitude_integrator_limit_deg: float = 5.0
+    pitch_cmd_limit_deg: float = 15.0  # |theta_cmd - theta0|
+    altitude_cmd_m: float = 0.0  # commanded height above the starting altitude
+    #: total-energy throttle (TECS-like PI on e_v + (g/V) e_h, measured TAS and altitude):
+    #: thrust increment a_T [m/s^2]; in steady flight both errors go to 0 (pitch loop holds h)
+    k_v: float = 0.5  # [m/s^2 per m/s]
+    k_i_v: float = 0.1  # [m/s^2 per m]
+    thrust_range: tuple[float, float] = (-1.2, 3.9)  # a_T limits: T/W from 0 to 0.525 (trim 0.125)
+    throttle_trim: float = 0.45  # VFR_HUD throttle at trim; a_T = (throttle - trim) * thrust per unit
+    thrust_per_throttle: float = 7.0  # [m/s^2 per unit throttle]
     # turbulence and sensors
     turbulence: Literal["none", "light", "moderate"] = "light"
     rolling_gust: bool = True  # include the Dryden p_g (dominant for this 0.97 m span)
+    vertical_gust: bool = True  # include the Dryden w_g (pitch / plunge)
+    sigma_altitude_m: float = 0.1  # altitude estimate used by the altitude loop (baro + EKF)
+    sigma_climb: float = 0.05  # climb-rate estimate [m/s]
     sigma_rate_deg_s: float = 0.2  # p, q, r (paper's R for r, Sect. 3.3.2)
     sigma_angle_deg: float = 0.2  # phi, theta (paper's R for phi)
     sigma_heading_deg: float = 0.5
@@ -172,12 +203,13 @@ class VireoRun:
     """Sampled signals of one flight at the telemetry rate (angles rad, rates rad/s).
 
     ``t`` is seconds since the first record (boot clock = ``params.boot_s0 + t``).
-    Measured (what the autopilot reports): ``roll pitch yaw p q r airspeed`` (TAS);
-    commands: ``roll_cmd elevon_left_cmd elevon_right_cmd nav_bearing`` (what
+    Measured (what the autopilot reports): ``roll pitch yaw p q r airspeed`` (TAS),
+    ``altitude climb`` (height above the start [m], climb rate [m/s]); commands:
+    ``roll_cmd pitch_cmd elevon_left_cmd elevon_right_cmd nav_bearing`` (what
     NAV_CONTROLLER_OUTPUT / SERVO_OUTPUT_RAW carry); truth: ``elevon_left_pos
     elevon_right_pos`` (surface positions) ``v p_true r_true roll_true yaw_true v_gust
-    p_gust north east stuck_left stuck_right``; ``phase`` (0 straight-and-level, 1 banked
-    turn, 2 other).
+    p_gust w_gust u w q_true pitch_true alt_true climb_true north east stuck_left
+    stuck_right``; ``phase`` (0 straight-and-level, 1 banked turn, 2 other).
     """
 
     params: VireoFlight
@@ -289,6 +321,68 @@ def dryden_gusts(p: VireoFlight, n: int, rng: np.random.Generator) -> np.ndarray
     return out[burn:]
 
 
+def dryden_vertical(v0: float, height_agl: float, turbulence: str
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, dict[str, float]]:
+    """Continuous Dryden vertical-gust w_g shaping filter (MIL-F-8785C, low altitude).
+
+    sigma_w = 0.1 W20, L_w = h (h in ft, then m);
+    H_w(s) = sigma_w sqrt(L_w/(pi V)) (1 + sqrt(3) L_w/V s) / (1 + L_w/V s)^2, driven by
+    white noise of intensity pi (variance of w_g = sigma_w^2). Returns (F, Gw, C, Qc,
+    scales) of the 2-state filter in controllable canonical form, output w_g.
+    """
+    w20 = TURBULENCE_W20_KT[turbulence] * KT
+    sigma_w = 0.1 * w20
+    l_w = max(height_agl / FT, 10.0) * FT
+    a = l_w / v0
+    gain = sigma_w * math.sqrt(a / math.pi)
+    f = np.array([[0.0, 1.0], [-1.0 / a**2, -2.0 / a]])
+    gw = np.array([[0.0], [1.0]])
+    c = np.array([[gain / a**2, gain * math.sqrt(3.0) / a]])
+    return f, gw, c, math.pi, {"sigma_w": sigma_w, "L_w": l_w}
+
+
+def dryden_vertical_gust(p: VireoFlight, n: int, rng: np.random.Generator) -> np.ndarray:
+    """Vertical gust w_g [m/s] held over each of ``n`` control ticks (positive down, body z).
+
+    ``dryden_vertical`` discretised exactly at the control interval (``van_loan``), run as
+    an IIR filter from rest over a burn-in of 10 L_w/V (discarded): a stationary sequence.
+    Its own generator, so the lateral gust and sensor draws do not change with it.
+    """
+    f, gw, c, qc, sc = dryden_vertical(p.airspeed, p.height_agl, p.turbulence)
+    if sc["sigma_w"] == 0.0 or not p.vertical_gust:
+        return np.zeros(n)
+    T = 1.0 / p.control_hz
+    phi, qd = van_loan(f, gw, np.array([[qc]]), T)
+    burn = int(math.ceil(10.0 * sc["L_w"] / p.airspeed / T))
+    lq = np.linalg.cholesky(qd)
+    w = rng.standard_normal((burn + n, 2)) @ lq.T
+    out = np.zeros(burn + n)
+    for j in (0, 1):
+        e = np.zeros((2, 1))
+        e[j, 0] = 1.0
+        num, den = scipy.signal.ss2tf(phi, e, c, np.zeros((1, 1)))
+        out += scipy.signal.lfilter(num[0], den, w[:, j])
+    return out[burn:]
+
+
+def turn_trim(phi: float, v0: float) -> tuple[float, float, float]:
+    """Steady coordinated turn at bank ``phi`` on (15) with the gravity term: returns the
+    pitch rate q = (g/V) sin^2(phi)/cos(phi) (q = r tan(phi), r = g tan(phi)/V), the
+    elevator increment and the pitch-attitude increment over the wings-level trim.
+
+    Solves A_lon [q, w]^T + B_lon d_e + [0, g cos(theta0) (cos(phi) - 1)]^T = 0 for (w, d_e)
+    at the given q (eq. 15), then h' = 0: tan(theta) = (w0 + w) cos(phi) / u0 with the trim
+    body velocities u0 = V cos(theta0), w0 = V sin(theta0) (alpha0 = theta0 in level trim).
+    """
+    q = (G / v0) * math.sin(phi) ** 2 / math.cos(phi)
+    m = np.array([[A_LON[0, 1], B_LON[0]], [A_LON[1, 1], B_LON[1]]])
+    rhs = np.array([-A_LON[0, 0] * q, -A_LON[1, 0] * q - G * math.cos(THETA0) * (math.cos(phi) - 1.0)])
+    w, de = np.linalg.solve(m, rhs)
+    u0, w0 = v0 * math.cos(THETA0), v0 * math.sin(THETA0)
+    th = math.atan((w0 + w) * math.cos(phi) / u0)
+    return q, float(de), th - THETA0
+
+
 @functools.lru_cache(maxsize=8)
 def _free_response_bounds(zeta: float, omega: float) -> np.ndarray:
     """sup over t >= 0 of |[exp(Fa t)]_ij| for the servo Fa = [[0, 1], [-w^2, -2 z w]],
@@ -314,12 +408,24 @@ def _zoh(f: np.ndarray, g: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray
     return e[:n, :n], e[:n, n:]
 
 
-class VireoPlant:
-    """Lateral plant + two delayed, limited elevon actuators, stepped one control tick at a time.
+#: indices of the plant state
+IX_Q, IX_W, IX_U = 8, 9, 10
+NX = 11
+#: columns of the held (per-tick) plant inputs after the two actuator inputs
+N_DIST = 6  # v_g, p_g, w_g, f_q, f_w, f_u
 
-    State X = [v, p, r, phi, delta_l, delta_l', delta_r, delta_r'], input per segment
-    U = [u_l, u_r, v_g, p_g] (actuator inputs after the delay, gusts held over the tick).
-    ``step(cmd_l, cmd_r, v_g, p_g)`` takes the commands issued at the start of this tick.
+
+class VireoPlant:
+    """Lateral (16)/(17) and longitudinal (15) plant + two delayed, limited elevon
+    actuators, stepped one control tick at a time.
+
+    State X = [v, p, r, phi, delta_l, delta_l', delta_r, delta_r', q, w, u]; input per
+    segment U = [u_l, u_r, v_g, p_g, w_g, f_q, f_w, f_u] (actuator inputs after the delay;
+    gusts and the direct forcings of q', w', u' held over the tick). The longitudinal rows:
+    [q, w]' = A_lon [q, w]^T + B_lon ((delta_l + delta_r)/2 - delta_e,trim) - A_lon[:, 1] w_g
+    + [0, Z_u u] + [f_q, f_w]  (15), u' = X_u u + f_u, with Z_u = -2 g / V0.
+    ``step(cmd_l, cmd_r, v_g, p_g, w_g=..., f_w=..., f_u=...)`` takes the commands issued
+    at the start of this tick; the trim bias -B_lon delta_e,trim is added here.
     """
 
     def __init__(self, p: VireoFlight) -> None:
@@ -330,17 +436,25 @@ class VireoPlant:
         self.max_substep = p.max_substep_s
         w, z = p.actuator_omega, p.actuator_zeta
         fa = np.array([[0.0, 1.0], [-w * w, -2 * z * w]])
-        self.F = np.zeros((8, 8))
+        self.F = np.zeros((NX, NX))
         self.F[:4, :4] = A_LAT
         self.F[:4, 4] = B_LAT2[:, 0]
         self.F[:4, 6] = B_LAT2[:, 1]
         self.F[4:6, 4:6] = fa
         self.F[6:8, 6:8] = fa
-        self.Gu = np.zeros((8, 4))
+        lon = [IX_Q, IX_W]
+        self.F[np.ix_(lon, lon)] = A_LON
+        self.F[lon, 4] = 0.5 * B_LON
+        self.F[lon, 6] = 0.5 * B_LON
+        self.F[IX_W, IX_U] = -2.0 * G / p.airspeed  # Z_u: lift ~ V^2 at constant alpha
+        self.F[IX_U, IX_U] = p.x_u
+        self.Gu = np.zeros((NX, 2 + N_DIST))
         self.Gu[5, 0] = w * w
         self.Gu[7, 1] = w * w
         self.Gu[:4, 2] = G_VGUST
         self.Gu[:4, 3] = G_PGUST
+        self.Gu[lon, 4] = G_WGUST
+        self.Gu[IX_Q, 5] = self.Gu[IX_W, 6] = self.Gu[IX_U, 7] = 1.0
         # bounds on the free actuator response from error e0 = delta - u and rate e1:
         # sup_t |[exp(Fa t)]_ij| (decays within 0.2 s; 5 % margin)
         sup = _free_response_bounds(z, w)
@@ -358,24 +472,27 @@ class VireoPlant:
         self.segments.append(((1.0 - self.f) * self.T, self.m))
         self._mats: dict[float, tuple[np.ndarray, np.ndarray]] = {}
         # fast path of a tick when no limit can be reached: X+ = M [X, u1_l, u1_r, u2_l, u2_r,
-        # v_g, p_g] with the two segments' ZOH steps composed; the servo-only part of the
-        # first segment (4x4, 4x2) gives the mid-tick servo state for the second bound check
+        # v_g, p_g, w_g, f_q, f_w, f_u] with the two segments' ZOH steps composed; the
+        # servo-only part of the first segment (4x4, 4x2) gives the mid-tick servo state for
+        # the second bound check
         mats = [self._mat(h) for h, _ in self.segments]
         phi2, gam2 = mats[-1]
         if len(mats) == 2:
             phi1, gam1 = mats[0]
         else:
-            phi1, gam1 = np.eye(8), np.zeros((8, 4))
-        self.M = np.zeros((8, 14))
-        self.M[:, :8] = phi2 @ phi1
-        self.M[:, 8:10] = phi2 @ gam1[:, :2]
-        self.M[:, 10:12] = gam2[:, :2]
-        self.M[:, 12:14] = phi2 @ gam1[:, 2:] + gam2[:, 2:]
+            phi1, gam1 = np.eye(NX), np.zeros((NX, 2 + N_DIST))
+        self.M = np.zeros((NX, NX + 4 + N_DIST))
+        self.M[:, :NX] = phi2 @ phi1
+        self.M[:, NX:NX + 2] = phi2 @ gam1[:, :2]
+        self.M[:, NX + 2:NX + 4] = gam2[:, :2]
+        self.M[:, NX + 4:] = phi2 @ gam1[:, 2:] + gam2[:, 2:]
         act = [4, 5, 6, 7]
         self._act1 = phi1[np.ix_(act, act)].tolist(), gam1[np.ix_(act, [0, 1])].tolist()
-        self._z = np.zeros(14)
+        self._z = np.zeros(NX + 4 + N_DIST)
         trim = math.radians(p.elevator_trim_deg)
-        self.X = np.zeros(8)
+        self.f_q0 = float(-B_LON[0] * trim)  # the linear model (15) acts on delta_e - trim
+        self.f_w0 = float(-B_LON[1] * trim)
+        self.X = np.zeros(NX)
         self.X[4] = self.X[6] = trim
         self.hist_l = [trim] * (self.m + 2)  # most recent last
         self.hist_r = [trim] * (self.m + 2)
@@ -424,7 +541,7 @@ class VireoPlant:
                 x[i + 1] = max(x[i + 1], 0.0)
 
     def step(self, cmd_l: float, cmd_r: float, v_g: float = 0.0, p_g: float = 0.0,
-             force_substeps: bool = False) -> None:
+             force_substeps: bool = False, w_g: float = 0.0, f_w: float = 0.0, f_u: float = 0.0) -> None:
         hl, hr = self.hist_l, self.hist_r
         hl.append(cmd_l)
         hr.append(cmd_r)
@@ -447,14 +564,14 @@ class VireoPlant:
                     ok = True
                 if ok:
                     z = self._z
-                    z[:8] = x
-                    z[8], z[9] = u1 if len(inputs) == 2 else (0.0, 0.0)
-                    z[10], z[11] = u2
-                    z[12], z[13] = v_g, p_g
+                    z[:NX] = x
+                    z[NX], z[NX + 1] = u1 if len(inputs) == 2 else (0.0, 0.0)
+                    z[NX + 2], z[NX + 3] = u2
+                    z[NX + 4:] = (v_g, p_g, w_g, self.f_q0, self.f_w0 + f_w, f_u)
                     self.X = self.M @ z
                     return
         for (h, _), (u_l, u_r) in zip(self.segments, inputs, strict=True):
-            u = np.array([u_l, u_r, v_g, p_g])
+            u = np.array([u_l, u_r, v_g, p_g, w_g, self.f_q0, self.f_w0 + f_w, f_u])
             if not force_substeps and self._safe(x[4:8].tolist(), u_l, u_r):
                 phi, gam = self._mat(h)
                 x = phi @ x + gam @ u
@@ -480,8 +597,12 @@ def simulate_vireo(p: VireoFlight) -> VireoRun:
 
     Roll controller (cascaded PI, run at ``control_hz`` on the measured phi and p):
     p_dem = k_phi (phi_cmd - phi), delta_a = -(k_p (p_dem - p) + k_i integral(p_dem - p) dt)
-    (negative because B_lat's delta_a -> p gain is negative), integrator clamped; elevator
-    delta_e = delta_e,trim + q_turn / Q_PER_ELEVATOR with q_turn = (g/V) sin^2(phi)/cos(phi);
+    (negative because B_lat's delta_a -> p gain is negative), integrator clamped.
+    Pitch / altitude (cascaded, on the measured theta, q, altitude, climb; ``turn_trim``
+    gives the steady-turn q_ff, d_e,ff, theta_ff of (15) at the measured bank):
+    theta_cmd = theta0 + theta_ff + k_h (h_cmd - h) - k_hdot h' + k_i_h integral(h_cmd - h),
+    delta_e = delta_e,trim + d_e,ff + k_q (q - q_ff) - (k_theta e_theta + k_i_theta
+    integral e_theta), e_theta = theta_cmd - theta (positive delta_e pitches down: B_lon[0] < 0);
     commands delta_l = delta_e - delta_a, delta_r = delta_e + delta_a clipped to the limits.
     Pattern: heading hold on the current leg, phi_cmd = clip(k_heading (psi_leg - psi)),
     rate-limited; after ``leg_a_m`` / ``leg_b_m`` along the leg the leg heading turns 90 deg.
@@ -490,13 +611,16 @@ def simulate_vireo(p: VireoFlight) -> VireoRun:
     n = int(round(p.duration_s * p.control_hz)) + 1
     dec = int(round(p.control_hz / p.telemetry_hz))
     ss = np.random.SeedSequence(p.seed)
-    rng_gust, rng_sens = (np.random.default_rng(s) for s in ss.spawn(2))
+    # children 0, 1 are the lateral gust and sensor draws of the lateral-only simulator
+    rng_gust, rng_sens, rng_wgust, rng_lon = (np.random.default_rng(s) for s in ss.spawn(4))
     plant = VireoPlant(p)
     V = p.airspeed
 
     gust = dryden_gusts(p, n, rng_gust)
     gust_v, gust_p = gust[:, 0].tolist(), gust[:, 1].tolist()
     sens = rng_sens.standard_normal((n, 7))
+    gust_w = dryden_vertical_gust(p, n, rng_wgust).tolist()
+    sens_lon = rng_lon.standard_normal((n, 2))
     s_rate = math.radians(p.sigma_rate_deg_s)
     s_ang = math.radians(p.sigma_angle_deg)
     s_hdg = math.radians(p.sigma_heading_deg)
@@ -506,11 +630,18 @@ def simulate_vireo(p: VireoFlight) -> VireoRun:
     roll_max = math.radians(p.roll_max_deg)
     roll_rate = math.radians(p.roll_cmd_rate_deg_s) * T
     int_lim = math.radians(p.integrator_limit_deg)
-    cos_th = math.cos(THETA0)
+    sin_th0, cos_th0 = math.sin(THETA0), math.cos(THETA0)
+    u0, w0 = V * cos_th0, V * sin_th0
+    pitch_int_lim = math.radians(p.pitch_integrator_limit_deg)
+    alt_int_lim = math.radians(p.altitude_integrator_limit_deg)
+    pitch_cmd_lim = math.radians(p.pitch_cmd_limit_deg)
+    s_alt, s_climb = p.sigma_altitude_m, p.sigma_climb
+    a_lo, a_hi = p.thrust_range
 
     names = ["roll", "pitch", "yaw", "p", "q", "r", "airspeed", "roll_cmd", "elevon_left_cmd",
              "elevon_right_cmd", "elevon_left_pos", "elevon_right_pos", "v", "p_true", "r_true", "roll_true",
-             "yaw_true", "v_gust", "p_gust", "north", "east", "nav_bearing", "phase", "stuck_left", "stuck_right"]
+             "yaw_true", "v_gust", "p_gust", "north", "east", "nav_bearing", "phase", "stuck_left", "stuck_right",
+             "altitude", "climb", "pitch_cmd", "throttle", "w_gust", "u", "w", "q_true", "pitch_true", "alt_true", "climb_true"]
     m_out = (n - 1) // dec + 1
     out = {k: np.empty(m_out) for k in names}
 
@@ -521,6 +652,10 @@ def simulate_vireo(p: VireoFlight) -> VireoRun:
     leg_n0 = leg_e0 = 0.0
     phi_cmd = 0.0
     integ = 0.0
+    theta = THETA0
+    h = 0.0
+    h_cmd = p.altitude_cmd_m
+    integ_th = integ_h = integ_v = 0.0
     schedule = [(ts, math.radians(deg)) for ts, deg in sorted(p.roll_schedule)]
     i_sched = 0
     last_turn_t = -1e9
@@ -532,17 +667,22 @@ def simulate_vireo(p: VireoFlight) -> VireoRun:
         t = k * T
         X = plant.X
         v, pr, rr, phi = X[0], X[1], X[2], X[3]
+        qq, ww, uu = X[IX_Q], X[IX_W], X[IX_U]
         vg = gust_v[k]
         pg = gust_p[k]
+        wg = gust_w[k]
         e = sens[k]
         phi_m = phi + s_ang * e[0]
         p_m = pr + s_rate * e[1]
         r_m = rr + s_rate * e[2]
-        q_true = rr * math.tan(phi)
-        q_m = q_true + s_rate * e[3]
-        th_m = THETA0 + s_ang * e[4]
+        q_m = qq + s_rate * e[3]
+        th_m = theta + s_ang * e[4]
         psi_m = _wrap(psi + s_hdg * e[5])
-        as_m = V + p.sigma_airspeed * e[6]
+        as_m = V + uu + p.sigma_airspeed * e[6]
+        sth, cth, sph, cph = math.sin(theta), math.cos(theta), math.sin(phi), math.cos(phi)
+        hdot = (u0 + uu) * sth - (w0 + ww) * cph * cth - v * sph * cth  # climb rate (up)
+        h_m = h + s_alt * sens_lon[k, 0]
+        hdot_m = hdot + s_climb * sens_lon[k, 1]
 
         # pattern logic
         dn, de = north - leg_n0, east - leg_e0
@@ -594,8 +734,21 @@ def simulate_vireo(p: VireoFlight) -> VireoRun:
         ep = p_dem - p_m
         integ = max(-int_lim, min(int_lim, integ + p.k_i * ep * T))
         da = -(p.k_p * ep + integ)
-        ph = max(-1.2, min(1.2, phi_m))
-        de_cmd = trim + (G / V) * math.sin(ph) ** 2 / math.cos(ph) / Q_PER_ELEVATOR
+        # pitch-attitude PI with q damping under an altitude-hold PID (turn feed-forward)
+        q_ff, de_ff, th_ff = turn_trim(max(-1.2, min(1.2, phi_m)), V)
+        eh = h_cmd - h_m
+        integ_h = max(-alt_int_lim, min(alt_int_lim, integ_h + p.k_i_h * eh * T))
+        th_cmd = THETA0 + max(-pitch_cmd_lim, min(pitch_cmd_lim,
+                                                  th_ff + p.k_h * eh - p.k_hdot * hdot_m + integ_h))
+        eth = th_cmd - th_m
+        integ_th = max(-pitch_int_lim, min(pitch_int_lim, integ_th + p.k_i_theta * eth * T))
+        de_cmd = trim + de_ff + p.k_q * (q_m - q_ff) - (p.k_theta * eth + integ_th)
+        # total-energy throttle (PI on the speed-equivalent energy error, thrust limited)
+        ev = V - as_m + (G / V) * eh
+        a_t = p.k_v * ev + integ_v
+        if a_lo < a_t < a_hi or (a_t <= a_lo and ev > 0) or (a_t >= a_hi and ev < 0):
+            integ_v += p.k_i_v * ev * T  # no wind-up against the thrust limits
+        a_t = max(a_lo, min(a_hi, a_t))
         dl = max(lo, min(hi, de_cmd - da))
         dr = max(lo, min(hi, de_cmd + da))
 
@@ -627,12 +780,27 @@ def simulate_vireo(p: VireoFlight) -> VireoRun:
             o["phase"][j] = phase
             o["stuck_left"][j] = plant.stuck[0] is not None
             o["stuck_right"][j] = plant.stuck[1] is not None
+            o["altitude"][j] = h_m
+            o["climb"][j] = hdot_m
+            o["pitch_cmd"][j] = th_cmd
+            o["throttle"][j] = p.throttle_trim + a_t / p.thrust_per_throttle
+            o["w_gust"][j] = wg
+            o["u"][j] = uu
+            o["w"][j] = ww
+            o["q_true"][j] = qq
+            o["pitch_true"][j] = theta
+            o["alt_true"][j] = h
+            o["climb_true"][j] = hdot
 
         # propagate one tick
-        plant.step(dl, dr, vg, pg)
-        psi = _wrap(psi + T * rr / (math.cos(phi) * cos_th))
-        north += T * (V * math.cos(psi) - v * math.sin(psi))
-        east += T * (V * math.sin(psi) + v * math.cos(psi))
+        # gravity terms of the full equations left out of (15), held over the tick
+        plant.step(dl, dr, vg, pg, w_g=wg, f_w=G * (cth * cph - cos_th0), f_u=-G * (sth - sin_th0) + a_t)
+        psi = _wrap(psi + T * (qq * sph + rr * cph) / cth)
+        theta += T * (0.5 * (qq + plant.X[IX_Q]) * cph - rr * sph)
+        h += T * hdot
+        vh = (V + uu) * math.cos(theta - THETA0)
+        north += T * (vh * math.cos(psi) - v * math.sin(psi))
+        east += T * (vh * math.sin(psi) + v * math.cos(psi))
 
     tt = np.arange(m_out) * (dec * T)
     return VireoRun(params=p, t=tt, signals=out, faults=injected)
@@ -644,8 +812,11 @@ def fly(p: VireoFlight, emitter: MavEmitter, t0_unix: float = T0_UNIX) -> VireoR
     Per telemetry tick, in this order: HEARTBEAT (1 Hz), GPS_RAW_INT and GLOBAL_POSITION_INT
     (``gps_hz``; first, so the log opens with a boot-timed message before the untimed
     SERVO_OUTPUT_RAW), SERVO_OUTPUT_RAW (elevon commands, PWM map: channel 1 left, channel 2
-    right, 1500 us trim, 10 us/deg, sign +1 - the vireo profile's map) then ATTITUDE with
-    the same boot time, NAV_CONTROLLER_OUTPUT.nav_roll (``nav_hz``), VFR_HUD (IAS, ``hud_hz``).
+    right, 1500 us trim, 10 us/deg, sign +1 - the vireo profile's map) then ATTITUDE (phi,
+    theta, psi, p, q, r) with the same boot time, NAV_CONTROLLER_OUTPUT nav_roll / nav_pitch
+    (``nav_hz``), VFR_HUD (IAS, altitude AMSL and climb, ``hud_hz``). The altitudes of
+    GPS_RAW_INT / GLOBAL_POSITION_INT / VFR_HUD are alt_amsl + h (relative: height_agl + h)
+    and GLOBAL_POSITION_INT.vz = -climb (NED), from the true h of the same sample.
     """
     run = simulate_vireo(p)
     s = run.signals
@@ -653,7 +824,6 @@ def fly(p: VireoFlight, emitter: MavEmitter, t0_unix: float = T0_UNIX) -> VireoR
     ias_k = ias_from_tas(1.0, rho)
     lat_m = 1.0 / 111_320.0
     lon_m = lat_m / math.cos(math.radians(p.lat0))
-    rel_alt = p.height_agl
     last = {"hb": -1, "nav": -1, "hud": -1, "gps": -1}
     t_arr = run.t
     roll, pitch, yaw = s["roll"], s["pitch"], s["yaw"]
@@ -669,8 +839,11 @@ def fly(p: VireoFlight, emitter: MavEmitter, t0_unix: float = T0_UNIX) -> VireoR
             emitter.heartbeat(tu)
         yt = float(s["yaw_true"][j])
         vv = float(s["v"][j])
-        vn = p.airspeed * math.cos(yt) - vv * math.sin(yt)
-        ve = p.airspeed * math.sin(yt) + vv * math.cos(yt)
+        vh = (p.airspeed + float(s["u"][j])) * math.cos(float(s["pitch_true"][j]) - THETA0)
+        vn = vh * math.cos(yt) - vv * math.sin(yt)
+        ve = vh * math.sin(yt) + vv * math.cos(yt)
+        alt = p.alt_amsl + float(s["alt_true"][j])
+        climb = float(s["climb_true"][j])
         gs = math.hypot(vn, ve)
         crs = math.atan2(ve, vn)
         k = int(math.floor(t * p.gps_hz + 1e-9))
@@ -678,8 +851,9 @@ def fly(p: VireoFlight, emitter: MavEmitter, t0_unix: float = T0_UNIX) -> VireoR
             last["gps"] = k
             lat = p.lat0 + float(s["north"][j]) * lat_m
             lon = p.lon0 + float(s["east"][j]) * lon_m
-            emitter.gps_raw_int(tu, boot, lat, lon, p.alt_amsl, gs, crs)
-            emitter.global_position_int(tu, boot, lat, lon, p.alt_amsl, rel_alt, vn, ve, 0.0, float(yaw[j]))
+            emitter.gps_raw_int(tu, boot, lat, lon, alt, gs, crs)
+            emitter.global_position_int(tu, boot, lat, lon, alt, p.height_agl + float(s["alt_true"][j]),
+                                        vn, ve, -climb, float(yaw[j]))
         emitter.servo_output_raw(tu, boot, {
             PWM_CHANNEL_LEFT: servo_pwm(float(el[j]), PWM_TRIM_US, PWM_US_PER_DEG, PWM_SIGN),
             PWM_CHANNEL_RIGHT: servo_pwm(float(er[j]), PWM_TRIM_US, PWM_US_PER_DEG, PWM_SIGN)})
@@ -688,11 +862,11 @@ def fly(p: VireoFlight, emitter: MavEmitter, t0_unix: float = T0_UNIX) -> VireoR
         k = int(math.floor(t * p.nav_hz + 1e-9))
         if k != last["nav"]:
             last["nav"] = k
-            emitter.nav_controller_output(tu, float(rc[j]), THETA0, float(s["nav_bearing"][j]))
+            emitter.nav_controller_output(tu, float(rc[j]), float(s["pitch_cmd"][j]), float(s["nav_bearing"][j]))
         k = int(math.floor(t * p.hud_hz + 1e-9))
         if k != last["hud"]:
             last["hud"] = k
-            emitter.vfr_hud(tu, float(s["airspeed"][j]) * ias_k, gs, float(yaw[j]), 0.45, p.alt_amsl, 0.0)
+            emitter.vfr_hud(tu, float(s["airspeed"][j]) * ias_k, gs, float(yaw[j]), float(s["throttle"][j]), alt, climb)
     return run
 
 
