@@ -641,7 +641,8 @@ def simulate_vireo(p: VireoFlight) -> VireoRun:
     names = ["roll", "pitch", "yaw", "p", "q", "r", "airspeed", "roll_cmd", "elevon_left_cmd",
              "elevon_right_cmd", "elevon_left_pos", "elevon_right_pos", "v", "p_true", "r_true", "roll_true",
              "yaw_true", "v_gust", "p_gust", "north", "east", "nav_bearing", "phase", "stuck_left", "stuck_right",
-             "altitude", "climb", "pitch_cmd", "throttle", "w_gust", "u", "w", "q_true", "pitch_true", "alt_true", "climb_true"]
+             "altitude", "climb", "pitch_cmd", "throttle", "w_gust", "u", "w", "q_true", "pitch_true",
+             "alt_true", "climb_true"]
     m_out = (n - 1) // dec + 1
     out = {k: np.empty(m_out) for k in names}
 
