@@ -101,7 +101,7 @@ class AirspeedParams:
                                      lo=1e-3)
     ar_order: int = param(2, doc="order p of the AR pre-whitening filters fitted by calibrate (0 = none)", lo=0,
                           hi=10)
-    ar_max_sum: float = param(0.95, doc="calibrate shrinks AR coefficients so their sum stays below this "
+    ar_max_sum: float = param(0.8, doc="calibrate shrinks AR coefficients so their sum stays below this "
                               "(a near-unit root would whiten a bias away)", lo=0.0, hi=1.0)
     ar_r1: list[float] = param([0.0], doc="AR pre-whitening coefficients of R1 (Yule-Walker, fault-free)")
     ar_r2: list[float] = param([0.0], doc="AR pre-whitening coefficients of R2")
@@ -128,10 +128,15 @@ class AirspeedParams:
                                    "threshold", source=f"{HB} Sec. VIII (gamma_i/2)", lo=0.0, hi=1.0)
     rollback_s: float = param(15.0, doc="on freezing, the estimators' parameters and wind go back to their values "
                               "this long ago (before the fault had been learnt)", units="s", lo=0.0)
+    unfreeze_fraction: float = param(0.25, doc="adaptation resumes once every GLRT stays below this fraction "
+                                     "of its threshold for unfreeze_hold_s (hysteresis)", lo=0.0, hi=1.0)
+    unfreeze_hold_s: float = param(5.0, doc="see unfreeze_fraction", units="s", lo=0.0)
     freeze_timeout_s: float = param(60.0, doc="resume adaptation after this long frozen without a diagnosis",
                                     units="s", lo=1.0)
     alarm_residuals: list[str] = param(["r1", "r2"], doc="residuals whose H1 raises the airspeed_sensor alarm")
     alarm_rule: Literal["all", "any"] = param("all", doc="all (paper) or any of alarm_residuals")
+    isolation_hold_s: float = param(5.0, doc="a GPS or propulsion signature must hold this long", units="s",
+                                    lo=0.0)
     # --- reset to normal (47)-(48)
     reset_window: int = param(50, doc="least-squares slope window of (47)", units="samples", lo=4)
     reset_axis_r: list[float] = param([1.5, 1.5], doc="ellipse half-axes R_t of R1, R2 (48)", units="m/s")
@@ -231,6 +236,8 @@ class AirspeedPipeline(Pipeline):
         self._alarm_idx = [RESIDUALS.index(r) for r in p.alarm_residuals]
         self._t_prev: float | None = None
         self._wind_ok = False
+        self._sig_since: dict[str, float] = {}
+        self._low_since: float | None = None
         depth = max(1, math.ceil(p.rollback_s / (p.block * p.sample_interval_s)))
         self._history: deque[tuple[np.ndarray, np.ndarray, float, float]] = deque(maxlen=depth)
         self._wind_ls = WindTriangleLS()
@@ -389,7 +396,7 @@ class AirspeedPipeline(Pipeline):
 
         # diagnosis (Table II) and reset to normal (47)-(48)
         if self.diagnosis is None:
-            diag = self._isolate(d)
+            diag = self._isolate(d, (g1 < ff * gam[0], g2 < ff * gam[1]), t)
             if diag is not None:
                 self.diagnosis, self._diag_since, self._normal_since = diag, t, None
                 self._fired = tuple(f"R{i + 1}" for i in range(3) if d[i])
@@ -416,9 +423,17 @@ class AirspeedPipeline(Pipeline):
                     self._freeze(self.forced_freeze, t)
             elif half and not frozen:
                 self._freeze(True, t)
-            elif frozen and (not half or (self._frozen_since is not None
-                                         and t - self._frozen_since > p.freeze_timeout_s)):
-                self._freeze(False, t)
+                self._low_since = None
+            elif frozen:
+                uf = p.unfreeze_fraction
+                low = not (scale_dev or theta_dev) and g1 < uf * gam[0] and g2 < uf * gam[1] and g3 < uf * gam[2]
+                if not low:
+                    self._low_since = None
+                elif self._low_since is None:
+                    self._low_since = t
+                timeout = self._frozen_since is not None and t - self._frozen_since > p.freeze_timeout_s
+                if timeout or (low and t - self._low_since >= p.unfreeze_hold_s):
+                    self._freeze(False, t)
             s["r4_r1"] = s["r4_r2"] = math.nan
 
         x = self.ekf.x
@@ -432,17 +447,24 @@ class AirspeedPipeline(Pipeline):
         s["armed"] = 1.0 if armed else 0.0
         return self._verdicts(t)
 
-    def _isolate(self, d: tuple[bool, bool, bool]) -> str | None:
-        """Table II signatures; the pitot alarm follows ``alarm_rule`` over ``alarm_residuals``."""
+    def _isolate(self, d: tuple[bool, bool, bool], quiet: tuple[bool, bool], t: float) -> str | None:
+        """Table II signatures; the pitot alarm follows ``alarm_rule`` over ``alarm_residuals``.
+
+        GPS (R1 + R3) and propulsion (R2 + R3) also need the third residual quiet (its GLRT
+        below the freeze level) for ``isolation_hold_s``: at the onset of a pitot fault R1
+        and R3 move first and R2 follows only once the observer runs open loop.
+        """
         p: AirspeedParams = self.params
         sel = [d[i] for i in self._alarm_idx]
         pitot = all(sel) if p.alarm_rule == "all" else any(sel)
         if pitot and not (d[2] and not (d[0] and d[1])):
             return "airspeed_sensor"
-        if d[0] and d[2] and not d[1]:
-            return "gps"
-        if d[1] and d[2] and not d[0]:
-            return "propulsion"
+        since = self._sig_since
+        for name, on in (("gps", d[0] and d[2] and quiet[1]), ("propulsion", d[1] and d[2] and quiet[0])):
+            if not on:
+                since.pop(name, None)
+            elif t - since.setdefault(name, t) >= p.isolation_hold_s:
+                return name
         return None
 
     def _verdicts(self, t: float) -> list[Verdict]:
