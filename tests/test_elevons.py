@@ -108,10 +108,12 @@ def test_table4_like_points_are_detected_within_9_s(profile: Any, name: str) -> 
         assert len(v.short) <= 30
 
 
-@pytest.mark.xfail(strict=True, reason="faults injected in turns are isolated to the other elevon "
-                   "first: with δe constant the lateral model cannot tell left from right "
-                   "(docs/elevons.md, 'Isolation')")
 def test_turn_point_is_isolated_first_to_the_right_elevon(profile: Any) -> None:
+    """Right elevon stuck at -7° in a banked turn (FLT33 T5/T6, registered seed 5): the
+    right-stuck model is selected before (or without) the left-stuck one. With δe constant
+    the two hypotheses are indistinguishable in the lateral data; the simulator's pitch
+    loop now moves δe (docs/elevons.md, "Isolation": other seeds of the turn points
+    still pick the other elevon first for 0.2-1 s in 4 of 9 flights)."""
     run = flown("vireo_right_stuck_m7_turn")
     pl = ElevonsPipeline(profile.pipelines["elevons"], profile)
     first, _ = drive(pl, run.t, run.contract())

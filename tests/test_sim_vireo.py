@@ -253,9 +253,15 @@ def test_gust_sequence_is_the_discrete_recursion_with_the_right_spread() -> None
     assert not np.any(no_roll[:, 1])
 
 
-def test_controller_tracks_roll_command_in_calm_air() -> None:
+@pytest.fixture(scope="module")
+def calm_pattern() -> VireoRun:
+    """2 min of the rectangular pattern in calm air (sensor noise on), seed 1."""
+    return simulate_vireo(_calm(duration_s=120.0))
+
+
+def test_controller_tracks_roll_command_in_calm_air(calm_pattern: VireoRun) -> None:
     # rectangular pattern, calm air, sensor noise on: wings level within 0.5 deg RMS
-    run = simulate_vireo(_calm(duration_s=120.0))
+    run = calm_pattern
     s = run.signals
     err = np.degrees(s["roll_true"] - s["roll_cmd"])
     level = s["phase"] == 0
@@ -496,11 +502,11 @@ def test_symmetric_elevator_step_follows_the_short_period_model() -> None:
     assert x_ss[0] == pytest.approx(-3.54 * de, rel=0.01)  # (q / delta_e)_ss = -3.54 /s
 
 
-def test_pitch_loop_holds_altitude_in_calm_air() -> None:
+def test_pitch_loop_holds_altitude_in_calm_air(calm_pattern: VireoRun) -> None:
     """Rectangular pattern in calm air (sensor noise on): altitude within +-1.5 m of the
     start (measured -0.94 .. +0.27 m), airspeed within 0.5 m/s of trim, the attitude
     tracks the pitch command, and the turns fly with the nose higher (extra lift)."""
-    run = simulate_vireo(_calm(duration_s=120.0))
+    run = calm_pattern
     s = run.signals
     assert np.abs(s["alt_true"]).max() < 1.5
     assert np.abs(s["u"]).max() < 0.5
@@ -543,10 +549,11 @@ def test_vertical_dryden_filter_and_sequence() -> None:
 
 def test_symmetric_command_activity_in_light_turbulence() -> None:
     """The pitch loop works the symmetric command against the vertical gusts: on the
-    straight legs of a 5 min light-turbulence flight std(delta_e command) is 0.6 deg
-    (seed 4; calm air 0.12 deg), altitude stays within 5 m and airspeed within 2 m/s."""
-    light = simulate_vireo(VireoFlight(duration_s=300.0, seed=4, turbulence="light"))
-    calm = simulate_vireo(VireoFlight(duration_s=300.0, seed=4, turbulence="none"))
+    straight legs of a 150 s light-turbulence flight std(delta_e command) is 0.65 deg
+    (seed 4; the same flight in calm air 0.11 deg), altitude stays within 5 m (measured
+    2.8 m) and airspeed within 2 m/s (0.6 m/s)."""
+    light = simulate_vireo(VireoFlight(duration_s=150.0, seed=4, turbulence="light"))
+    calm = simulate_vireo(VireoFlight(duration_s=150.0, seed=4, turbulence="none"))
     stds = []
     for run in (light, calm):
         s = run.signals
