@@ -502,6 +502,29 @@ def test_symmetric_elevator_step_follows_the_short_period_model() -> None:
     assert x_ss[0] == pytest.approx(-3.54 * de, rel=0.01)  # (q / delta_e)_ss = -3.54 /s
 
 
+def test_turn_trim_is_the_steady_coordinated_turn_of_the_short_period_model() -> None:
+    """turn_trim(phi): [q, w]' = 0 on (15) with the gravity term, theta' = q cos(phi) - r
+    sin(phi) = 0 with r = g tan(phi)/V, and h' = 0; more elevator up and more pitch with bank."""
+    from groundfdi.sim.vireo import THETA0, turn_trim
+
+    g, v0 = 9.80665, 15.4
+    prev = (0.0, 0.0)
+    for deg in (10.0, 20.0, 30.0):
+        phi = deg * DEG
+        q, de, dth = turn_trim(phi, v0)
+        r = g * math.tan(phi) / v0
+        assert q * math.cos(phi) - r * math.sin(phi) == pytest.approx(0.0, abs=1e-12)
+        w = (-A_LON[0, 0] * q - B_LON[0] * de) / A_LON[0, 1]
+        assert A_LON[1, 0] * q + A_LON[1, 1] * w + B_LON[1] * de + g * math.cos(THETA0) * (math.cos(phi) - 1.0) \
+            == pytest.approx(0.0, abs=1e-12)
+        th = THETA0 + dth
+        u0, w0 = v0 * math.cos(THETA0), v0 * math.sin(THETA0)
+        assert u0 * math.sin(th) - (w0 + w) * math.cos(phi) * math.cos(th) == pytest.approx(0.0, abs=1e-12)
+        assert de < prev[0] and dth > prev[1]
+        prev = (de, dth)
+    assert math.degrees(prev[0]) == pytest.approx(-1.67, abs=0.01)  # 30 deg bank
+
+
 def test_pitch_loop_holds_altitude_in_calm_air(calm_pattern: VireoRun) -> None:
     """Rectangular pattern in calm air (sensor noise on): altitude within +-1.5 m of the
     start (measured -0.94 .. +0.27 m), airspeed within 0.5 m/s of trim, the attitude

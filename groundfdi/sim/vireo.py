@@ -374,13 +374,20 @@ def turn_trim(phi: float, v0: float) -> tuple[float, float, float]:
     at the given q (eq. 15), then h' = 0: tan(theta) = (w0 + w) cos(phi) / u0 with the trim
     body velocities u0 = V cos(theta0), w0 = V sin(theta0) (alpha0 = theta0 in level trim).
     """
-    q = (G / v0) * math.sin(phi) ** 2 / math.cos(phi)
-    m = np.array([[A_LON[0, 1], B_LON[0]], [A_LON[1, 1], B_LON[1]]])
-    rhs = np.array([-A_LON[0, 0] * q, -A_LON[1, 0] * q - G * math.cos(THETA0) * (math.cos(phi) - 1.0)])
-    w, de = np.linalg.solve(m, rhs)
-    u0, w0 = v0 * math.cos(THETA0), v0 * math.sin(THETA0)
-    th = math.atan((w0 + w) * math.cos(phi) / u0)
-    return q, float(de), th - THETA0
+    c = math.cos(phi)
+    q = (G / v0) * (1.0 - c * c) / c
+    (m00, m01), (m10, m11) = _TURN_MINV
+    r0 = -A_LON[0, 0] * q
+    r1 = -A_LON[1, 0] * q - G * math.cos(THETA0) * (c - 1.0)
+    w = m00 * r0 + m01 * r1
+    de = m10 * r0 + m11 * r1
+    th = math.atan((v0 * math.sin(THETA0) + w) * c / (v0 * math.cos(THETA0)))
+    return q, de, th - THETA0
+
+
+#: inverse of [[A_lon[0,1], B_lon[0]], [A_lon[1,1], B_lon[1]]] (unknowns w, d_e of turn_trim)
+_TURN_MINV = tuple(tuple(float(x) for x in row) for row in np.linalg.inv(
+    np.array([[A_LON[0, 1], B_LON[0]], [A_LON[1, 1], B_LON[1]]])))
 
 
 @functools.lru_cache(maxsize=8)
