@@ -504,7 +504,7 @@ def test_symmetric_elevator_step_follows_the_short_period_model() -> None:
 
 def test_turn_trim_is_the_steady_coordinated_turn_of_the_short_period_model() -> None:
     """turn_trim(phi): [q, w]' = 0 on (15) with the gravity term, theta' = q cos(phi) - r
-    sin(phi) = 0 with r = g tan(phi)/V, and h' = 0; more elevator up and more pitch with bank."""
+    sin(phi) = 0 with r = g sin(phi)/V, and h' = 0; more elevator up and more pitch with bank."""
     from groundfdi.sim.vireo import THETA0, turn_trim
 
     g, v0 = 9.80665, 15.4
@@ -512,7 +512,7 @@ def test_turn_trim_is_the_steady_coordinated_turn_of_the_short_period_model() ->
     for deg in (10.0, 20.0, 30.0):
         phi = deg * DEG
         q, de, dth = turn_trim(phi, v0)
-        r = g * math.tan(phi) / v0
+        r = g * math.sin(phi) / v0  # turn rate g tan(phi)/V about the vertical: r = its cos(phi) part
         assert q * math.cos(phi) - r * math.sin(phi) == pytest.approx(0.0, abs=1e-12)
         w = (-A_LON[0, 0] * q - B_LON[0] * de) / A_LON[0, 1]
         assert A_LON[1, 0] * q + A_LON[1, 1] * w + B_LON[1] * de + g * math.cos(THETA0) * (math.cos(phi) - 1.0) \

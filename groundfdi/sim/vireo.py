@@ -367,7 +367,8 @@ def dryden_vertical_gust(p: VireoFlight, n: int, rng: np.random.Generator) -> np
 
 def turn_trim(phi: float, v0: float) -> tuple[float, float, float]:
     """Steady coordinated turn at bank ``phi`` on (15) with the gravity term: returns the
-    pitch rate q = (g/V) sin^2(phi)/cos(phi) (q = r tan(phi), r = g tan(phi)/V), the
+    pitch rate q = (g/V) sin^2(phi)/cos(phi) (turn rate W = g tan(phi)/V: q = W sin(phi),
+    r = W cos(phi), so theta' = q cos(phi) - r sin(phi) = 0), the
     elevator increment and the pitch-attitude increment over the wings-level trim.
 
     Solves A_lon [q, w]^T + B_lon d_e + [0, g cos(theta0) (cos(phi) - 1)]^T = 0 for (w, d_e)
