@@ -53,6 +53,7 @@ STATE_SERIES = ("V", "alpha", "beta", "phi", "theta", "psi")
 LABEL = ("AIRSPEED", "AOA", "SSA")
 OUTPUTS = ("airspeed", "aoa", "ssa", "roll", "pitch", "yaw")
 IMU = ("ax", "ay", "az", "gyro_x", "gyro_y", "gyro_z")
+BASELINE_SAMPLES = 2000  # undetected steps whose median C_ii is the fault-free variance (20 s)
 START_GRACE_S = 5.0  # s, a required signal never heard is not "stale" this long after the start
 
 
@@ -121,8 +122,6 @@ class AirdataParams:
                                     units="s", lo=0.0)
     fit_ratio: float = param(1.5, doc="a line fits the fault estimate when its residual variance is "
                              "at most this times the fault-free innovation variance", lo=1.0)
-    baseline_tau_s: float = param(10.0, doc="time constant of the fault-free innovation variance "
-                                  "(EWMA of C_ii while undetected)", units="s", lo=0.01)
     classify_max_s: float = param(3.0, doc="a detection becomes an active verdict at the latest this "
                                   "long after its start, kind known or not", units="s", lo=0.0)
     stale_after_s: float = param(0.5, doc="a measurement older than this makes the pipeline stale",
@@ -173,8 +172,8 @@ class _SensorTrack:
     A detection episode starts at a rising D_i more than ``ofc_window_s`` after the previous
     detection (the zero-crossing drop-outs of an oscillation stay in one episode). Its verdict
     becomes active once the kind is known: an oscillation (OFC), or a line through f_hat that
-    fits (residual variance at most ``fit_ratio`` times the fault-free innovation variance, an
-    EWMA of C_ii while undetected) over at least ``drift_min_span_s`` with a decided bias or
+    fits (residual variance at most ``fit_ratio`` times the fault-free innovation variance, the
+    median of C_ii while undetected) over at least ``drift_min_span_s`` with a decided bias or
     drift (``characterise``), or at the latest ``classify_max_s`` after the episode's start.
     The first half period of an oscillation does not fit a line, so its alarm is raised as
     oscillatory; a slow drift waits until its slope is significant."""
@@ -185,7 +184,8 @@ class _SensorTrack:
         self.ofc = OscillationDetector(p.ofc_threshold[i], p.ofc_window_s, p.ofc_excursions, p.ofc_hold_s)
         self.trend = TrendFit()
         self.detected = False
-        self.baseline = math.nan
+        self._base = np.full(BASELINE_SAMPLES, np.nan)  # C_ii while undetected (ring)
+        self._base_k = 0
         self._t_prev = math.nan
         self._t_last_d = -math.inf
         self.episode_start = math.nan
@@ -213,12 +213,8 @@ class _SensorTrack:
         if d:
             self._t_last_d = t
         elif C == C:
-            if self.baseline != self.baseline:
-                self.baseline = C
-            else:
-                dt = t - self._t_prev if self._t_prev == self._t_prev else 0.0
-                a = min(1.0, dt / p.baseline_tau_s)
-                self.baseline += a * (C - self.baseline)
+            self._base[self._base_k % BASELINE_SAMPLES] = C
+            self._base_k += 1
         self._t_prev = t
         self.detected = d
         if d and not self.classified:
@@ -228,6 +224,13 @@ class _SensorTrack:
                     and self.trend.resid_var() <= p.fit_ratio * self.baseline
                     and self.characterise()[1]))
         return d
+
+    @property
+    def baseline(self) -> float:
+        """Fault-free innovation variance: the median of C_ii over the last
+        ``BASELINE_SAMPLES`` undetected steps (robust to the fault transients among them)."""
+        b = self._base if self._base_k >= BASELINE_SAMPLES else self._base[: self._base_k]
+        return float(np.median(b)) if b.size else math.nan
 
     def characterise(self) -> tuple[dict[str, Any], bool]:
         """(estimate, whether the kind is decided). A drift needs a slope t-statistic above
