@@ -183,3 +183,23 @@ def test_dashboard_in_a_terminal_quits_on_q(tmp_path: Path) -> None:
             proc.kill()
         os.close(master)
     assert rc == 0
+
+
+@pytest.mark.parametrize("size", [(80, 24), (200, 60)])
+def test_twenty_aircraft_still_fit(tmp_path: Path, size: tuple[int, int]) -> None:
+    """More aircraft than rows: one line each, the alarmed one first, the rest counted."""
+    log = write_flight(tmp_path / "many.tlog", Flight(duration=10.0, freeze_airspeed_at=2.0,
+                                                     sysids=tuple(range(1, 21)), gcs_statustext=False))
+    recs = list(read_tlog(log))
+    clock = FakeClock(recs[0][0])
+    mon = Monitor(load_config(str(ROOT / "configs" / "monitor.toml")), [], [], None, clock=clock)
+    mon.t0 = recs[0][0]
+    for t, m in recs:
+        clock.t = t
+        if m.get_srcSystem() == 7 or t - mon.t0 < 5.0:  # only sys7's pitot is seen freezing
+            mon.dispatch(None, None, m, t)
+    text = render(mon, *size)
+    lines = text.splitlines()
+    assert len(lines) <= size[1] and max(len(x) for x in lines) <= size[0]
+    assert "sys7 " in text and "FDI AIRSPEED FAULT sys7 airspeed FROZEN" in text
+    assert "more" in text or all(f"sys{s} " in text for s in range(1, 21))

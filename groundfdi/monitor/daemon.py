@@ -45,6 +45,7 @@ from .statustext_out import StatusEncoder, should_send
 QUEUE_MAX = 50_000  # messages waiting per aircraft before new ones are dropped (and counted)
 HOUSEKEEPING_S = 0.25
 HEARTBEAT_S = 1.0
+FSYNC_WAIT_S = 1.0  # longest an alarm waits for the disk before it is shown and sent anyway
 LINK_PIPELINE = "link"
 
 
@@ -65,6 +66,8 @@ class MonitorStats:
     #: (flat arrays: millions of tuples would make the garbage collector pause the loop)
     packet_recv: array = field(default_factory=lambda: array("d"))
     packet_latency: array = field(default_factory=lambda: array("d"))
+    fsync_s: float = 0.0  # time the alarm log's fsyncs took (off the loop), total and worst
+    fsync_max_s: float = 0.0
 
 
 class Monitor:
@@ -105,12 +108,11 @@ class Monitor:
         self.outputs = [UdpOut(u) for u in outs]
         self.encoder = StatusEncoder(config.source_system, config.source_component, signing_key)
         path = alarm_log if alarm_log is not None else config.alarm_log
-        # every record is written and flushed (in the OS: a crash of the monitor loses none)
-        # before anything is shown or sent; a batch holding an alarm (critical / warning) is
-        # also fsync'd before, a batch of info events only is fsync'd off the loop just after
+        # records are written and flushed per event, fsync'd per batch in a thread (``emit``)
         self.log: JsonlAlarmLog | None = JsonlAlarmLog(path, fsync=False) if path else None
         self._fsync = fsync
-        self._fsync_pending = False
+        self._pending: list[tuple[list[Event], float | None, float]] = []
+        self._syncing = False
         self.board = AlarmBoard()
         self.sinks = list(sinks)
         self.stats = MonitorStats()
@@ -171,8 +173,11 @@ class Monitor:
             await link.close()
         for out in self.outputs:
             await out.close()
+        for events, recv_t, unix in self._pending:  # flushed and waiting for an fsync
+            self._release(events, recv_t, unix)
+        self._pending = []
         if self.log is not None:
-            self._sync_log(True)
+            self._fsync_now()
             self.log.close()
             self.log = None
 
@@ -320,17 +325,68 @@ class Monitor:
 
     # ------------------------------------------------------------------ alarms out
     def emit(self, events: list[Event], recv_t: float | None = None) -> None:
-        """Log (first), show, send. ``recv_t``: when the packet that caused them arrived."""
+        """Log first, then show and send. ``recv_t``: when the packet that caused them arrived.
+
+        The records are written and flushed at once (a crash of the monitor loses none);
+        showing and sending waits for their fsync, which runs in a thread so the loop goes on
+        handling packets meanwhile (a slow disk never stalls the other aircraft). Batches are
+        released in order; a disk slower than ``FSYNC_WAIT_S`` releases them anyway (they are
+        flushed) rather than hold an alarm back.
+        """
         unix = self.clock()
         log = self.log
         if log is not None:
-            urgent = False
             for ev in events:
                 rec = ev.to_dict()
                 rec["unix"] = round(unix, 3)
                 log.write(rec)
-                urgent = urgent or ev.severity in ("critical", "warning")
-            self._sync_log(urgent)
+        if log is None or not self._fsync:
+            self._release(events, recv_t, unix)
+            return
+        try:
+            loop = asyncio.get_running_loop()
+        except RuntimeError:  # driven by hand (tests): fsync here
+            self._fsync_now()
+            self._release(events, recv_t, unix)
+            return
+        self._pending.append((events, recv_t, unix))
+        if not self._syncing:
+            self._start_fsync(loop)
+
+    def _start_fsync(self, loop: asyncio.AbstractEventLoop) -> None:
+        assert self.log is not None
+        batch, self._pending = self._pending, []
+        self._syncing = True
+        t0 = time.perf_counter()
+        state = {"released": False}
+
+        def release() -> None:
+            if state["released"]:
+                return
+            state["released"] = True
+            self._syncing = False
+            dt = time.perf_counter() - t0
+            self.stats.fsync_s += dt
+            self.stats.fsync_max_s = max(self.stats.fsync_max_s, dt)
+            for events, recv_t, unix in batch:
+                self._release(events, recv_t, unix)
+            if self._pending:
+                self._start_fsync(loop)
+
+        fut = loop.run_in_executor(None, _fsync_quiet, self.log._f.fileno())  # JsonlAlarmLog flushed each record
+        fut.add_done_callback(lambda _f: release())
+        loop.call_later(FSYNC_WAIT_S, release)
+
+    def _fsync_now(self) -> None:
+        if self.log is not None and self._fsync:
+            t0 = time.perf_counter()
+            _fsync_quiet(self.log._f.fileno())
+            dt = time.perf_counter() - t0
+            self.stats.fsync_s += dt
+            self.stats.fsync_max_s = max(self.stats.fsync_max_s, dt)
+
+    def _release(self, events: list[Event], recv_t: float | None, unix: float) -> None:
+        """Show and send events already in the log."""
         for ev in events:
             self.board.apply(ev, unix)
             for s in self.sinks:
@@ -362,33 +418,8 @@ class Monitor:
             if self.log is not None:
                 self.log.write(ack_record(e, unix - self.t0, unix, ac.t if ac else math.nan))
         if done:
-            self._sync_log(True)
+            self._fsync_now()
         return done
-
-    def _sync_log(self, urgent: bool) -> None:
-        """fsync the alarm log (JsonlAlarmLog has flushed each record already)."""
-        if self.log is None or not self._fsync:
-            return
-        fd = self.log._f.fileno()
-        if not urgent:
-            try:
-                loop = asyncio.get_running_loop()
-            except RuntimeError:
-                loop = None
-            if loop is not None:
-                if not self._fsync_pending:
-                    self._fsync_pending = True
-                    loop.run_in_executor(None, self._background_fsync, fd)
-                return
-        os.fsync(fd)
-
-    def _background_fsync(self, fd: int) -> None:
-        try:
-            os.fsync(fd)
-        except OSError:  # closed meanwhile (stop() syncs before closing)
-            pass
-        finally:
-            self._fsync_pending = False
 
     def _print_warning(self, w: str) -> None:
         for s in self.sinks:
@@ -396,6 +427,13 @@ class Monitor:
             if con is not None:
                 con.print(f"[yellow]warning:[/] {w}", highlight=False)
                 return
+
+
+def _fsync_quiet(fd: int) -> None:
+    try:
+        os.fsync(fd)
+    except OSError:  # a full or failing disk must not stop alarms being shown and sent
+        pass
 
 
 def _relative_to(path: str, config_path: str) -> Path:

@@ -224,18 +224,31 @@ class Dashboard:
         top: list[Any] = [self._header(now, width), self._banner()]
         if mon.warnings:
             top.append(Text(f"warning: {mon.warnings[-1]}", style="yellow", no_wrap=True, overflow="ellipsis"))
-        if detailed:
-            body = self._aircraft_panels(views, width)
-        else:
-            body = self._aircraft_table(views)
         footer = Text("[a] acknowledge all  [1-9] acknowledge one  [q] quit", style="dim", no_wrap=True,
                       overflow="ellipsis")
         opts = options.update(width=width, height=None)
-        used = sum(len(console.render_lines(r, opts, pad=False)) for r in top + [body, footer])
-        left = max(3, height - used)
+
+        def lines(r: Any) -> int:
+            return len(console.render_lines(r, opts, pad=False))
+
+        fixed = sum(lines(r) for r in top) + 1  # + footer
+        n_alarms = len(mon.board.visible())
+        alarm_rows = min(max(n_alarms, 1), 5) + 1  # the alarm list keeps room for 5 rows and its header
+        budget = max(1, height - fixed - alarm_rows)
+        # the richest aircraft view that fits: panels, a table, one line each (cut if need be)
+        body: Any = None
+        if detailed:
+            body = self._aircraft_panels(views, width)
+            if lines(body) > budget:
+                body, detailed = None, False
+        if body is None:
+            body = self._aircraft_table(views)
+            if lines(body) > budget:
+                body = self._aircraft_lines(views, budget)
+        left = max(2, height - fixed - lines(body))
         if detailed:
             alarms = self._alarm_table(left // 2 + 2 if mon.board.recent else left, width)
-            a_lines = len(console.render_lines(alarms, opts, pad=False))
+            a_lines = lines(alarms)
             events = self._events_table(left - a_lines)
             out: list[Any] = [*top, body, alarms]
             if events is not None:
@@ -313,6 +326,35 @@ class Dashboard:
             tb.add_row(head, link, sig, tests)
         if not views:
             tb.add_row(Text("-"), Text("-"), Text("no aircraft heard yet"), Text(""))
+        return tb
+
+    def _aircraft_lines(self, views: list[AircraftView], rows: int) -> Table:
+        """One line per aircraft, most urgent first (alarm, link lost), cut to ``rows``."""
+        def rank(v: AircraftView) -> tuple[int, int]:
+            unack = any(not a.acknowledged for a in v.alarms)
+            return (0 if unack else 1 if v.alarms else 2 if v.lost else 3, v.sysid)
+
+        order = sorted(views, key=rank)
+        tb = Table(expand=True, padding=(0, 1), show_edge=False, box=None, show_header=False)
+        tb.add_column(no_wrap=True, width=14, overflow="ellipsis")
+        tb.add_column(no_wrap=True, width=16)
+        tb.add_column(no_wrap=True, ratio=1, overflow="ellipsis")
+        room = max(1, rows)
+        shown = order if len(order) <= room else order[:room - 1]
+        for v in shown:
+            head = Text(f"sys{v.sysid} ", style="bold")
+            head.append(v.airframe)
+            tests = Text()
+            tests.append_text(v.status_text())
+            for name, parts in v.tests():
+                over = [p for p in parts if p.style == "bold red"]
+                if over:
+                    tests.append(f" {name}: ")
+                    tests.append_text(over[0])
+            tb.add_row(head, v.link_text(), tests)
+        if len(order) > len(shown):
+            tb.add_row(Text(f"+{len(order) - len(shown)} more", style="dim"), "",
+                       Text("(a larger terminal shows every aircraft)", style="dim"))
         return tb
 
     def _aircraft_panels(self, views: list[AircraftView], width: int) -> Any:
