@@ -33,8 +33,9 @@ perturbation u with Z_u = -2 g / V0 (lift ~ V^2 at constant alpha) and a speed d
 (drag and propeller thrust lapse at fixed throttle, ``x_u``) is added so that a new
 elevator position (a stuck elevon) has a trim at a new airspeed. theta' = q cos phi - r
 sin phi, h' = u sin theta - w_b cos phi cos theta - v sin phi cos theta are integrated per
-tick. A cascaded pitch-attitude PI + altitude-hold PID sets delta_e (``simulate_vireo``).
-The lateral model (16) stays the 15.4 m/s one whatever the airspeed.
+tick. A cascaded pitch-attitude PI + altitude-hold PID sets delta_e and a total-energy
+throttle PI the thrust (``simulate_vireo``). The lateral model (16) stays the 15.4 m/s one
+whatever the airspeed.
 
 ``simulate_vireo(params)`` is the fast path (numpy arrays at the telemetry rate);
 ``fly(params, emitter)`` runs the same simulation and emits the MAVLink messages. Both
