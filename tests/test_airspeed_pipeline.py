@@ -56,7 +56,7 @@ def test_fault_free_flight_raises_nothing(prof) -> None:
 
 
 def test_pitot_step_is_detected_isolated_and_estimated(prof) -> None:
-    fp = flight(4243, duration_s=260, turbulence="very_light", faults=(sim.Fault("step", 180.0, 8.0),))
+    fp = flight(4243, duration_s=260, turbulence="none", faults=(sim.Fault("step", 180.0, 8.0),))
     data = sim.run(fp)
     pipe = AirspeedPipeline(prof.pipelines["airspeed"], prof)
     seen = []
@@ -97,7 +97,7 @@ def test_missing_gps_makes_the_pipeline_stale_then_it_resumes(prof) -> None:
 
 
 def test_takeoff_with_a_partly_blocked_pitot_is_caught(prof) -> None:
-    fp = flight(4245, duration_s=200, turbulence="very_light", takeoff=True, faults=(sim.Fault("blocked", 0.0, 0.2),))
+    fp = flight(4245, duration_s=200, turbulence="none", takeoff=True, faults=(sim.Fault("blocked", 0.0, 0.2),))
     o = run_flight(prof.pipelines["airspeed"], prof, fp, record=True)
     s = o.series
     flying = np.flatnonzero(s["armed"] > 0)

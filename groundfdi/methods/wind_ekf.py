@@ -142,14 +142,16 @@ class WindTriangleLS:
     """Batch least-squares wind for starting the EKF (the EKF's linearisation cannot recover
     from a wind guessed 180 degrees wrong, and the first straight leg cannot tell).
 
-    Squaring (5) with the pitot scale a known (calibrated) makes it linear in the wind
-    vector w = (w_n, w_e) and c = |w|^2:
+    Squaring (5) with the pitot scale a known (calibrated) gives, per sample,
 
-        -2 v_gn w_n - 2 v_ge w_e + c = (v_pitot / a)^2 - v_g^2,
+        -2 v_gn w_n - 2 v_ge w_e + c = (v_pitot / a)^2 - v_g^2,   c = |w|^2,
 
-    one row per sample. ``add`` accumulates the normal equations; ``solve`` returns the
-    wind (speed, direction towards) and its standard deviation once the heading has
-    changed enough for the 3x3 system to be well conditioned.
+    linear in the wind vector w = (w_n, w_e) once c is fixed. ``add`` accumulates the sums
+    of the 3-column normal equations; ``solve`` iterates w = argmin for c, c = |w|^2 (a
+    contraction while |w| < v_g), so the constraint holds (with c free the first straight
+    leg has a whole family of exact solutions). It returns the wind (speed, direction
+    towards) and its standard deviation; the latter stays large until the heading has
+    changed enough for the cross-track wind to be observable.
     """
 
     def __init__(self) -> None:
@@ -166,17 +168,32 @@ class WindTriangleLS:
         self.btb += b * b
         self.n += 1
 
-    def solve(self) -> tuple[float, float, float] | None:
-        """(v_w, psi_w, sigma_w) or None while the system is singular."""
+    def solve(self, iterations: int = 30, min_spread: float = 0.1) -> tuple[float, float, float] | None:
+        """(v_w, psi_w, sigma_w), or None until the headings are spread: the smaller eigenvalue
+        of sum(v_g v_g^T) over its trace must exceed ``min_spread`` (0.5 for a full circle;
+        gusty samples are correlated, so sigma_w alone is optimistic on a straight leg)."""
         if self.n < 10:
             return None
+        m = self.ata[:2, :2]
+        tr = float(m[0, 0] + m[1, 1])
+        if tr <= 0.0 or float(np.linalg.eigvalsh(m)[0]) / tr < min_spread:
+            return None
         try:
-            inv = np.linalg.inv(self.ata)
+            inv = np.linalg.inv(m)
         except np.linalg.LinAlgError:
             return None
-        sol = inv @ self.atb
-        rss = max(self.btb - float(sol @ self.atb), 0.0)
-        var = rss / max(self.n - 3, 1)  # residual variance of the squared equation [m^4/s^4]
+        s1 = self.ata[:2, 2]  # sum of the first two columns
+        sb1 = self.atb[:2]
+        c = 0.0
+        w = inv @ sb1
+        for _ in range(iterations):
+            w = inv @ (sb1 - c * s1)
+            c = float(w @ w)
+        # residual sum of squares of b - c - row . w from the accumulated sums
+        sb, n = self.atb[2], float(self.n)
+        rss = (self.btb - 2 * c * sb - 2 * float(w @ sb1) + n * c * c + 2 * c * float(w @ s1)
+               + float(w @ m @ w))
+        var = max(rss, 0.0) / max(self.n - 2, 1)
         sigma_w = math.sqrt(max(var * (inv[0, 0] + inv[1, 1]), 0.0))
-        wn, we = float(sol[0]), float(sol[1])
+        wn, we = float(w[0]), float(w[1])
         return math.hypot(wn, we), math.atan2(we, wn), sigma_w

@@ -337,8 +337,11 @@ class AirspeedPipeline(Pipeline):
             return self._verdicts(t)
         if self._flying_since is None:
             self._flying_since = t
-            if not self.observer.initialise_from_model(n, pitch, rho):
-                self.observer.initialise(v_pitot)
+            # start from the thrust-model airspeed (the pitot may already be blocked), unless the model
+            # is far from the ground speed (accelerating on the launch: no equilibrium yet)
+            obs = self.observer
+            if not (obs.initialise_from_model(n, pitch, rho) and abs(obs.u_hat - vg) < 15.0):
+                obs.initialise(vg)
             dt = 0.0
 
         # residuals (17), (37), (38); the EKF starts from the least-squares wind triangle
@@ -352,6 +355,7 @@ class AirspeedPipeline(Pipeline):
                 var = max(sol[2], 0.1) ** 2
                 ekf.P[:] = np.diag([var, var / max(sol[0], 1.0) ** 2, p.scale0_var])
                 self._wind_ok = True
+                self._history.clear()  # never roll back to before the wind was known
                 self.glrt.reset()
                 self.whitener.reset()
                 self._acc = [0.0, 0.0, 0.0]
