@@ -123,6 +123,9 @@ class ElevonsParams:
                                   "rebuilds the filters", lo=0.01)
     max_gap_s: float = param(0.5, doc="ATTITUDE gap after which the filters restart", units="s",
                              lo=0.01)
+    alarm_raise_s: float = param(1.5, doc="a stuck model must stay selected this long before the operator "
+                                 "alarm is raised (the alarm manager's raise hysteresis)", units="s", lo=0.0)
+    alarm_clear_s: float = param(5.0, doc="deselected this long before the alarm clears", units="s", lo=0.0)
     max_command_age_s: float = param(0.5, doc="elevon commands older than this make the pipeline "
                                      "stale", units="s", lo=0.01)
     warmup_s: float = param(1.0, doc="after a (re)start: filters run, no probability update, no "
@@ -341,7 +344,7 @@ class ElevonsPipeline(Pipeline):
             out.append(Verdict(
                 fault, sensor, active, "critical",
                 f"{side} elevon stuck at {pos:+.1f} deg (MMAE p={p_i:.2f})" if active else "",
-                f"{side[0].upper()} ELEVON STUCK {pos:+.1f}deg" if active else "",
+                f"at {pos:+.1f}deg p={p_i:.2f}" if active else "",
                 {"position_deg": round(pos, 2)} if active else {},
                 dict(evidence, probability=float(p_i)),
             ))
@@ -351,7 +354,7 @@ class ElevonsPipeline(Pipeline):
             out.append(Verdict(
                 "elevon_parity", "elevons", active, "warning",
                 f"elevon roll-rate residual {e_a:+.1f} deg/s beyond {thr:.1f} (method A)" if active else "",
-                f"ELEVON PARITY {e_a:+.0f}dps" if active else "",
+                f"{e_a:+.0f}dps" if active else "",
                 {},
                 {"residual_deg_s": float(e_a), "threshold_deg_s": thr,
                  "predicted_p_deg_s": self.parity.predicted_p / DEG},
