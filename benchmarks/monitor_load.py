@@ -125,10 +125,28 @@ def fleet(base: dict[str, list[tuple[float, bytes]]], n: int, seed: int = 1) -> 
     return out
 
 
+_SNAPSHOT: list[Path] = []
+_CFG: list[MonitorConfig] = []
+
+
+def snapshot_configs(tmp: Path) -> Path:
+    """Copy configs/ once, so a profile being edited meanwhile cannot change a run halfway."""
+    import shutil
+
+    if not _SNAPSHOT:
+        dst = tmp / "configs"
+        shutil.copytree(ROOT / "configs", dst)
+        _CFG.append(load_monitor_config(dst / "monitor.toml"))  # fail now, not after minutes of trials
+        _SNAPSHOT.append(dst)
+    return _SNAPSHOT[0]
+
+
 def fleet_config(n: int) -> MonitorConfig:
-    cfg = load_monitor_config(ROOT / "configs" / "monitor.toml")
-    return replace(cfg, aircraft={str(k): AircraftEntry(AIRFRAMES[(k - 1) % 3], f"load {k}") for k in range(1, n + 1)},
-                   statustext_out=[])
+    d = _SNAPSHOT[0] if _SNAPSHOT else ROOT / "configs"
+    cfg = _CFG[0] if _CFG else load_monitor_config(d / "monitor.toml")
+    return replace(cfg, default_profile=str(d / "banshee.toml"), statustext_out=[],
+                   aircraft={str(k): AircraftEntry(str(d / f"{AIRFRAMES[(k - 1) % 3]}.toml"), f"load {k}")
+                             for k in range(1, n + 1)})
 
 
 def rss_mb() -> float:
@@ -204,6 +222,8 @@ def main() -> int:
         avail = sorted(os.sched_getaffinity(0))
         cpus = (avail[0], avail[1])
         os.sched_setaffinity(0, {cpus[0]})
+    keep = tempfile.TemporaryDirectory()
+    snapshot_configs(Path(keep.name))
     base = flights(a.fault_at, a.duration)
     rates = {k: len(v) / a.duration for k, v in base.items()}
     print("per-aircraft message rates:", {k: round(v) for k, v in rates.items()}, flush=True)

@@ -10,10 +10,11 @@ the socket is emptied first and the aircraft take turns. A housekeeping task ste
 periodic pipelines of silent aircraft (``Aircraft.tick``) and watches for link
 loss; a heartbeat task sends our HEARTBEAT at 1 Hz on every link and output.
 
-Every event goes, in this order: the JSONL alarm log (flushed and fsync'd),
-then the alarm board (dashboard), the console, and STATUSTEXT on the
-aircraft's own links and every ``--statustext-out``. An alarm is therefore on
-disk before anybody is shown or sent it.
+Every event goes, in this order: the JSONL alarm log (written and flushed to
+the OS), then the alarm board (dashboard), the console, and STATUSTEXT on the
+aircraft's own links and every ``--statustext-out``. An alarm is therefore in
+the log before anybody is shown or sent it, and a crash of the monitor loses
+none; the log's fsync (against a crash of the machine) follows in a thread.
 
 Times: ``recv_t`` is the wall clock at reception (the aircraft's time base
 follows its boot clock as in replay); event ``t`` is seconds since the
@@ -45,7 +46,6 @@ from .statustext_out import StatusEncoder, should_send
 QUEUE_MAX = 50_000  # messages waiting per aircraft before new ones are dropped (and counted)
 HOUSEKEEPING_S = 0.25
 HEARTBEAT_S = 1.0
-FSYNC_WAIT_S = 1.0  # longest an alarm waits for the disk before it is shown and sent anyway
 LINK_PIPELINE = "link"
 
 
@@ -108,11 +108,11 @@ class Monitor:
         self.outputs = [UdpOut(u) for u in outs]
         self.encoder = StatusEncoder(config.source_system, config.source_component, signing_key)
         path = alarm_log if alarm_log is not None else config.alarm_log
-        # records are written and flushed per event, fsync'd per batch in a thread (``emit``)
+        # records are written and flushed per event, fsync'd in a thread just after (``emit``)
         self.log: JsonlAlarmLog | None = JsonlAlarmLog(path, fsync=False) if path else None
         self._fsync = fsync
-        self._pending: list[tuple[list[Event], float | None, float]] = []
         self._syncing = False
+        self._dirty = False
         self.board = AlarmBoard()
         self.sinks = list(sinks)
         self.stats = MonitorStats()
@@ -173,9 +173,6 @@ class Monitor:
             await link.close()
         for out in self.outputs:
             await out.close()
-        for events, recv_t, unix in self._pending:  # flushed and waiting for an fsync
-            self._release(events, recv_t, unix)
-        self._pending = []
         if self.log is not None:
             self._fsync_now()
             self.log.close()
@@ -327,11 +324,10 @@ class Monitor:
     def emit(self, events: list[Event], recv_t: float | None = None) -> None:
         """Log first, then show and send. ``recv_t``: when the packet that caused them arrived.
 
-        The records are written and flushed at once (a crash of the monitor loses none);
-        showing and sending waits for their fsync, which runs in a thread so the loop goes on
-        handling packets meanwhile (a slow disk never stalls the other aircraft). Batches are
-        released in order; a disk slower than ``FSYNC_WAIT_S`` releases them anyway (they are
-        flushed) rather than hold an alarm back.
+        The records are written and flushed to the OS before anything is shown or sent: a
+        crash of the monitor loses no alarm anybody saw. The fsync (against a crash of the
+        machine itself) runs in a thread just after, so a slow disk never holds up an alarm
+        or the other aircraft's packets.
         """
         unix = self.clock()
         log = self.log
@@ -340,42 +336,33 @@ class Monitor:
                 rec = ev.to_dict()
                 rec["unix"] = round(unix, 3)
                 log.write(rec)
-        if log is None or not self._fsync:
-            self._release(events, recv_t, unix)
-            return
-        try:
-            loop = asyncio.get_running_loop()
-        except RuntimeError:  # driven by hand (tests): fsync here
-            self._fsync_now()
-            self._release(events, recv_t, unix)
-            return
-        self._pending.append((events, recv_t, unix))
-        if not self._syncing:
-            self._start_fsync(loop)
+        self._release(events, recv_t, unix)
+        if log is not None and self._fsync:
+            self._dirty = True
+            try:
+                loop = asyncio.get_running_loop()
+            except RuntimeError:  # driven by hand (tests): fsync here
+                self._fsync_now()
+                return
+            if not self._syncing:
+                self._start_fsync(loop)
 
     def _start_fsync(self, loop: asyncio.AbstractEventLoop) -> None:
         assert self.log is not None
-        batch, self._pending = self._pending, []
         self._syncing = True
+        self._dirty = False
         t0 = time.perf_counter()
-        state = {"released": False}
 
-        def release() -> None:
-            if state["released"]:
-                return
-            state["released"] = True
+        def done(_f: Any) -> None:
             self._syncing = False
             dt = time.perf_counter() - t0
             self.stats.fsync_s += dt
             self.stats.fsync_max_s = max(self.stats.fsync_max_s, dt)
-            for events, recv_t, unix in batch:
-                self._release(events, recv_t, unix)
-            if self._pending:
+            if self._dirty and self.log is not None:  # records written during this fsync
                 self._start_fsync(loop)
 
         fut = loop.run_in_executor(None, _fsync_quiet, self.log._f.fileno())  # JsonlAlarmLog flushed each record
-        fut.add_done_callback(lambda _f: release())
-        loop.call_later(FSYNC_WAIT_S, release)
+        fut.add_done_callback(done)
 
     def _fsync_now(self) -> None:
         if self.log is not None and self._fsync:
