@@ -104,11 +104,14 @@ def main() -> None:
     ap.add_argument("--trials", type=int, default=4)
     ap.add_argument("--write-profile", action="store_true", help="write the calibration into configs/banshee.toml")
     ap.add_argument("--calibrate-only", action="store_true")
+    ap.add_argument("--pfa-per-hour", type=float, default=None, help="calibration target (default: the profile's)")
+    ap.add_argument("--marker", default="eval", help="docs/airspeed.md section <!-- MARKER:begin/end -->")
     a = ap.parse_args()
     t0 = time.perf_counter()
     prof = banshee()
     base = prof.pipelines["airspeed"]
-    P, report = calibrated(prof, CAL_SEEDS, params=base, duration_s=900.0)
+    pfa = base.pfa_per_hour if a.pfa_per_hour is None else a.pfa_per_hour
+    P, report = calibrated(prof, CAL_SEEDS, pfa_per_hour=pfa, params=base, duration_s=900.0)
     if a.write_profile:
         from groundfdi.profile.edit import set_values
 
@@ -195,10 +198,13 @@ def main() -> None:
             "|---|---|---|---|", *cases, "", "Reset (icing 35 % from 150 s, melted by 270 s):", "",
             *(f"- {r}" for r in reset_rows), "", f"Evaluation wall time {time.perf_counter() - t0:.0f} s."]
     text = "\n".join(out)
-    doc = DOC.read_text() if DOC.exists() else "<!-- eval:begin -->\n<!-- eval:end -->\n"
-    head, _, rest = doc.partition("<!-- eval:begin -->")
-    _, _, tail = rest.partition("<!-- eval:end -->")
-    DOC.write_text(f"{head}<!-- eval:begin -->\n{text}\n<!-- eval:end -->{tail}")
+    b, e = f"<!-- {a.marker}:begin -->", f"<!-- {a.marker}:end -->"
+    doc = DOC.read_text() if DOC.exists() else ""
+    if b not in doc:
+        doc += f"\n{b}\n{e}\n"
+    head, _, rest = doc.partition(b)
+    _, _, tail = rest.partition(e)
+    DOC.write_text(f"{head}{b}\n{text}\n{e}{tail}")
     print(text)
 
 

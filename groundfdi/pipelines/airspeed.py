@@ -241,8 +241,6 @@ class AirspeedPipeline(Pipeline):
         depth = max(1, math.ceil(p.rollback_s / (p.block * p.sample_interval_s)))
         self._history: deque[tuple[np.ndarray, np.ndarray, float, float]] = deque(maxlen=depth)
         self._wind_ls = WindTriangleLS()
-        #: calibration only: hold the estimators frozen regardless of the GLRTs
-        self.forced_freeze: bool | None = None
         self._t_az = -math.inf
         self._flying_since: float | None = None
         self._frozen_since: float | None = None
@@ -422,10 +420,7 @@ class AirspeedPipeline(Pipeline):
         else:
             # adaptation halt at gamma_i/2 (Section VIII)
             frozen = self.ekf.frozen
-            if self.forced_freeze is not None:
-                if self.forced_freeze != frozen:
-                    self._freeze(self.forced_freeze, t)
-            elif half and not frozen:
+            if half and not frozen:
                 self._freeze(True, t)
                 self._low_since = None
             elif frozen:
