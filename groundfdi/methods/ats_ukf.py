@@ -31,7 +31,9 @@ Choices that the paper leaves open, and why:
   would act as if R were doubled. We keep ``nu`` and give every non-central point the weight
   1/(2(L+gamma_0)) of (31c), the central point the remainder (so weights sum to 1); then for a
   linear output the 25 points reproduce (33) and (34) exactly (tested), and for the nonlinear
-  vane model (69)-(70) the Q points still sample how process noise acts through h.
+  vane model (69)-(70) the Q points still sample how process noise acts through h. For the
+  simple output model y = x the step therefore takes y_hat = x_{k|k-1}, P_xy = P_{k|k-1},
+  P_yy = P_{k|k-1} + R directly (the same numbers, without the 25-point sums).
   Redrawing 13 points from ``(x_{k|k-1}, P_{k|k-1})`` (filterpy's predict) would cost a second
   Cholesky factorisation per step and discard the propagated points' higher moments.
 - ``sqrt(Q_d) = G diag(sigma_w) sqrt(dt)`` is a valid square root (no factorisation).
@@ -70,6 +72,8 @@ from .airdata_model import (
 
 MODE_INIT, MODE_UKF, MODE_RTS = 0, 1, 2
 TWO_PI = 2.0 * math.pi
+ALL3 = np.ones(P_FAULTS, dtype=bool)  # all three air-data outputs measured (read only)
+ALL3.flags.writeable = False
 MODE_NAMES = {MODE_INIT: "initialising", MODE_UKF: "UKF", MODE_RTS: "RTS-UKF"}
 
 
@@ -151,12 +155,13 @@ class AtsUkf:
         self.sigma_w = np.asarray(tuning.sigma_w, float)
         self.R = np.diag(np.asarray(tuning.sigma_v, float) ** 2)
         self.q_air2 = np.asarray(tuning.q_air, float) ** 2
+        self._q_air = bool(self.q_air2.any())
         self.x = np.asarray(x0, float).copy()
         self.P = np.asarray(P0, float).copy()
         self.u_prev: np.ndarray | None = None
         n = config.window
         self._buf = np.zeros((n, P_FAULTS))
-        self._cnt = np.zeros(P_FAULTS, dtype=int)  # innovations pushed, per sensor
+        self._cnt = [0] * P_FAULTS  # innovations pushed, per sensor
         self.C = np.zeros(P_FAULTS)
         self._C_prev = np.full(P_FAULTS, np.nan)
         self.dC = np.full(P_FAULTS, np.nan)
@@ -194,7 +199,7 @@ class AtsUkf:
         G = noise_matrix(xp)
         sq = G * (self.sigma_w * math.sqrt(dt))  # sqrt(Q_d): Q_d = G Q G^T dt
         Qd = sq @ sq.T
-        if self.q_air2.any():
+        if self._q_air:
             Qd[0:3, 0:3] += np.diag(self.q_air2 * dt)
             sq = np.linalg.cholesky(Qd)
         Pp = (D * self.wc) @ D.T + Qd  # (34)
@@ -231,7 +236,12 @@ class AtsUkf:
         ``avail`` (6,) bool: outputs renewed since the last step (None: all)."""
         cfg = self.config
         Xp, xp, Pp = self.time_update(u, dt)
-        yh, Pxy, Pyy = self.output_prediction(Xp, xp, u)
+        if self.vane is None:
+            # y = x: the 25 points give y_hat = x_{k|k-1}, P_xy = P_{k|k-1}, P_yy = P_{k|k-1} + R
+            # exactly (test_augmented_points_reproduce_...), so take them directly
+            yh, Pxy, Pyy = xp, Pp, Pp + self.R
+        else:
+            yh, Pxy, Pyy = self.output_prediction(Xp, xp, u)
         gamma = y - yh  # (40)
         gamma[5] = math.remainder(gamma[5], TWO_PI)  # yaw innovation wrapped to [-pi, pi]
         self.u_prev = u
@@ -242,7 +252,7 @@ class AtsUkf:
             g = gamma
             S = Pyy
             Pxy_o = Pxy
-            air = np.ones(P_FAULTS, dtype=bool)
+            air = ALL3
         else:
             obs = np.flatnonzero(avail)
             g = gamma[obs]
@@ -254,11 +264,11 @@ class AtsUkf:
             nan3 = np.full(P_FAULTS, np.nan)
             return StepResult(self.mode, np.full(L_STATES, np.nan), self.C.copy(), self.flags.copy(),
                               np.zeros(P_FAULTS), np.zeros(P_FAULTS), nan3, 0)
-        self._push_innovation(gamma, air)
+        self._push_innovation(gamma, None if obs is None else air)
         # mode transitions and FDI
         prev_flags = self.flags
         if self.mode == MODE_INIT:
-            full = self._cnt.min() > cfg.window
+            full = min(self._cnt) > cfg.window
             if full and np.all(np.abs(self.dC) < self.eta):
                 self.mode = MODE_UKF  # from the next step on
         elif cfg.variant == "ats":
@@ -318,6 +328,8 @@ class AtsUkf:
                     c[:, o] = K[:, col] * (g[col] - f_hat[o])
         self._rw_t[j] = self.elapsed
         self._rw_k += 1
+        if self.mode != MODE_RTS:
+            return
         new = self.flags & ~prev_flags
         if new.any():
             recent = self._rw_t >= self.elapsed - self.config.rewind_s
@@ -327,20 +339,23 @@ class AtsUkf:
                 self.rewound[i] = undo[i]
                 self._rw_c[recent, :, i] = 0.0  # never undo the same correction twice
 
-    def _push_innovation(self, gamma: np.ndarray, air: np.ndarray) -> None:
+    def _push_innovation(self, gamma: np.ndarray, air: np.ndarray | None) -> None:
         """Windowed innovation covariance (66), diagonal of the air-data block, and its change
-        (64)."""
+        (64). ``air`` None: all three measured this step."""
         n = self.config.window
         g2 = gamma[:P_FAULTS] ** 2
-        if air.all() and self._cnt[0] == self._cnt[1] == self._cnt[2]:
-            self._buf[self._cnt[0] % n] = g2
-            self._cnt += 1
+        cnt = self._cnt
+        if air is None and cnt[0] == cnt[1] == cnt[2]:
+            self._buf[cnt[0] % n] = g2
+            k = cnt[0] + 1
+            self._cnt = [k, k, k]
+            C = self._buf.sum(axis=0) / min(k, n)
         else:
-            for i in np.flatnonzero(air):
-                self._buf[self._cnt[i] % n, i] = g2[i]
-                self._cnt[i] += 1
-        cnt = np.minimum(self._cnt, n)
-        C = self._buf.sum(axis=0) / np.maximum(cnt, 1)
+            for i in range(P_FAULTS):
+                if air is None or air[i]:
+                    self._buf[cnt[i] % n, i] = g2[i]
+                    cnt[i] += 1
+            C = self._buf.sum(axis=0) / np.array([max(min(c, n), 1) for c in cnt])
         self.dC = C - self._C_prev  # (64)
         self._C_prev = C
         self.C = C
