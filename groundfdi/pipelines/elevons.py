@@ -352,7 +352,7 @@ class ElevonsPipeline(Pipeline):
             active = self.parity.active
             thr = self.params.parity_threshold
             out.append(Verdict(
-                "elevon_parity", "elevons", active, "warning",
+                "elevon_parity", "elevons", active, "info",
                 f"elevon roll-rate residual {e_a:+.1f} deg/s beyond {thr:.1f} (method A)" if active else "",
                 f"{e_a:+.0f}dps" if active else "",
                 {},
