@@ -266,8 +266,9 @@ def main() -> int:
             f"{r['sender_lag_s'] * 1e3:.0f} | {'yes' if r['passed'] else 'no'} |")
     cap = [1e6 / (r["us_per_msg"] * r["messages"] / a.duration / r["n"]) for r in results]
     lines += ["", f"One core saturates at about {np.median(cap):.0f} aircraft (CPU µs per message x messages per "
-              "aircraft); the latency target is met well below that, and misses on this shared machine come with "
-              "the sender itself lagging (other work holding both cores).",
+              "aircraft). The p99 misses well below that are stalls of the loop, not a backlog: a pipeline step "
+              "that takes 35-100 ms (the elevons pipeline's first steps of each Vireo, all starting within the "
+              "same second here) and scheduling on this machine shared with other work (the sender's lag column).",
               "", f"Largest N passing (no loss, no growing latency, p99 <= 50 ms): "
               f"**{best['n'] if best else 'none'}**" + (f" of those tried ({a.n})." if best else "."),
               f"Memory per aircraft: {np.median(mem):.1f} MB RSS (median over the trials)." if mem else ""]
