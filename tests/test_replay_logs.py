@@ -1,0 +1,41 @@
+"""replay_logs/: what is there is what the MANIFEST says, small, reproducible, and passes check."""
+
+from pathlib import Path
+
+import pytest
+
+from groundfdi.check import check_log
+from groundfdi.sim import simulate, truth_path
+
+LOGS = Path(__file__).resolve().parent.parent / "replay_logs"
+
+
+def manifest() -> list[str]:
+    lines = [ln.split("#")[0].strip() for ln in (LOGS / "MANIFEST").read_text().splitlines()]
+    return [ln for ln in lines if ln]
+
+
+def test_manifest_matches_the_folder_and_sizes():
+    names = manifest()
+    on_disk = sorted(p.name.removesuffix(".tlog") for p in LOGS.glob("*.tlog"))
+    assert sorted(names) == on_disk
+    total = 0
+    for n in names:
+        size = (LOGS / f"{n}.tlog").stat().st_size
+        assert size <= 2_000_000, n
+        assert truth_path(LOGS / f"{n}.tlog").is_file(), n
+        total += size
+    assert total <= 20_000_000
+
+
+@pytest.mark.parametrize("name", ["vireo_right_stuck_m6_level", "banshee_nominal"])
+def test_regenerated_bit_for_bit(tmp_path, name):
+    log, truth = simulate(name, tmp_path / f"{name}.tlog")
+    assert log.read_bytes() == (LOGS / f"{name}.tlog").read_bytes()
+    assert truth.read_text() == truth_path(LOGS / f"{name}.tlog").read_text()
+
+
+@pytest.mark.parametrize("name", ["banshee_nominal", "airdata_table2", "vireo_left_stuck_turn"])
+def test_replay_log_passes_check(name):
+    res = check_log(LOGS / f"{name}.tlog")
+    assert res.passed, (res.error, [(f.name, f.detected) for f in res.faults], res.false_alarms)
