@@ -19,7 +19,7 @@ from groundfdi.replay import replay
 from groundfdi.sinks import read_jsonl
 
 N_JUNK = 100_000
-FLOOD_S = 3.0  # the flood is spread over the real flight (0: one blast as fast as the loopback takes it)
+FLOOD_S = 0.0  # 0: one blast as fast as the loopback takes it; > 0: spread over this many seconds
 FLOODER = """
 import socket, struct, sys, time
 data = open(sys.argv[1], "rb").read()
@@ -110,12 +110,14 @@ def test_junk_flood_interleaved_with_a_real_aircraft(tmp_path: Path) -> None:
     assert int(result.read_text()) == N_JUNK
     real = c.by_sysid.get(1, 0)
     received_junk = c.datagrams - real
-    assert received_junk > 0.5 * N_JUNK  # most of the flood reached the monitor
+    # the kernel drops what the monitor cannot take while the blast lasts (a second or so);
+    # a real flood got in all the same
+    assert received_junk > 20_000
     # every junk datagram the monitor got is counted as junk or an unknown message, and none
     # created an aircraft or reached a pipeline
     assert c.junk + c.unknown_msgid >= received_junk and c.messages == real
     assert sorted(mon.router.aircraft) == [1]
-    assert real >= 0.9 * len(recs)  # the kernel may drop a few under the load; the alarms must not change
+    assert real >= 0.8 * len(recs)  # some are dropped with the junk in the blast; the alarms must not change
     # the aircraft's alarms are those of the same flight replayed without any junk
     ev = read_jsonl(tmp_path / "a.jsonl")
     ref = replay(log, config=cfg).events
