@@ -595,3 +595,19 @@ def test_a_burst_goes_through_the_aircraft_queues_in_order(frozen: Path, tmp_pat
         assert link.out_of_order == 0 and link.duplicates == 0
     ev = read_jsonl(tmp_path / "a.jsonl")
     assert frozen_raised(ev, 1) and frozen_raised(ev, 2)
+
+
+def test_demo_streams_three_aircraft_into_the_monitor(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """`groundfdi demo` headless, with short flights: the three simulated aircraft are heard
+    with their profiles, and it stops cleanly."""
+    from groundfdi.monitor import demo
+
+    monkeypatch.setattr(demo, "DEMO_DURATION_AFTER_FAULT_S", 15.0)
+    box: list = []
+    rc = asyncio.run(demo.run_demo(fault_at=2.0, speed=2.0, dashboard=False, alarm_log=str(tmp_path / "d.jsonl"),
+                                   duration=12.0, on_monitor=box.append))
+    assert rc == 0
+    mon = box[0]
+    assert {s: ac.profile.name for s, ac in mon.router.aircraft.items()} == {1: "banshee", 2: "citation", 3: "vireo"}
+    assert all(mon.links[0].counters.by_sysid[s] > 100 for s in (1, 2, 3))
+    assert mon.links[0].counters.junk == 0 and mon.stats.handle_errors == 0

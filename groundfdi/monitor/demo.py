@@ -164,7 +164,9 @@ def merge(*streams: Iterable[Record]) -> list[Record]:
 async def run_demo(port: int = 0, fault_at: float = 60.0, speed: float = 1.0, dashboard: bool = True,
                    alarm_log: str | None = "groundfdi-demo-alarms.jsonl",
                    statustext_out: list[str] | None = None, duration: float | None = None,
-                   config: Any = None) -> int:
+                   config: Any = None, on_monitor: Callable[[Any], None] | None = None) -> int:
+    """Run the demo until Ctrl-C / ``q`` / ``duration``; ``on_monitor`` gets the monitor
+    (tests look at it afterwards)."""
     from rich.console import Console
 
     from ..sinks import ConsoleSink
@@ -176,6 +178,8 @@ async def run_demo(port: int = 0, fault_at: float = 60.0, speed: float = 1.0, da
     console = Console() if not dashboard else Console(stderr=True)
     sinks = [ConsoleSink(console)] if not dashboard else []
     mon = Monitor(cfg, [f"udpin:127.0.0.1:{port}"], statustext_out or [], alarm_log, sinks=sinks)
+    if on_monitor is not None:
+        on_monitor(mon)
     streamers: list[UdpStreamer] = []
     tasks: list[asyncio.Task[Any]] = []
 
