@@ -192,7 +192,7 @@ def test_twenty_aircraft_still_fit(tmp_path: Path, size: tuple[int, int]) -> Non
                                                      sysids=tuple(range(1, 21)), gcs_statustext=False))
     recs = list(read_tlog(log))
     clock = FakeClock(recs[0][0])
-    mon = Monitor(load_config(str(ROOT / "configs" / "monitor.toml")), [], [], None, clock=clock)
+    mon = Monitor(load_config(str(ROOT / "configs" / "monitor.toml")), [], [], "", clock=clock)
     mon.t0 = recs[0][0]
     for t, m in recs:
         clock.t = t

@@ -131,8 +131,8 @@ def test_listening_beyond_loopback_needs_allow_remote() -> None:
     from groundfdi.monitor.daemon import Monitor
 
     with pytest.raises(ValueError, match="allow-remote"):
-        Monitor(MonitorConfig(), ["udpin:0.0.0.0:0"], [], None)
-    mon = Monitor(MonitorConfig(), ["udpin:0.0.0.0:0"], [], None, allow_remote=True)
+        Monitor(MonitorConfig(), ["udpin:0.0.0.0:0"], [], "")
+    mon = Monitor(MonitorConfig(), ["udpin:0.0.0.0:0"], [], "", allow_remote=True)
     assert mon.links[0].host == "0.0.0.0"
 
 
