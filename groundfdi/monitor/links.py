@@ -8,6 +8,8 @@ blocks the event loop:
 - ``udpin:HOST:PORT`` (alias ``udp:``): listen on a UDP port;
 - ``udpout:HOST:PORT``: send to a UDP peer (a router's output), receive its replies;
 - ``tcp:HOST:PORT``: connect to a TCP server (asyncio stream);
+- ``tcpin:HOST:PORT``: listen for TCP clients (each with its own parser state;
+  replies go to every connected client);
 - anything else (``/dev/ttyUSB0`` or ``/dev/ttyUSB0,57600``): a serial port read by
   pymavlink's connection in a thread, handing bytes to the loop.
 
@@ -115,7 +117,7 @@ class Link:
                  clock: Callable[[], float] = time.time) -> None:
         self.url = url
         self.kind, self.host, self.port, self.baud = parse_url(url)
-        if self.kind == "udpin" and not allow_remote and not is_loopback(self.host):
+        if self.kind in ("udpin", "tcpin") and not allow_remote and not is_loopback(self.host):
             raise ValueError(f"{url}: listening on a non-loopback address needs --allow-remote")
         self.on_message = on_message
         self.require_signing = require_signing and signing_key is not None
@@ -128,6 +130,9 @@ class Link:
         self.clock = clock
         self._transport: Any = None
         self._writer: asyncio.StreamWriter | None = None
+        self._server: asyncio.AbstractServer | None = None
+        self._clients: dict[asyncio.StreamWriter, mavlink2.MAVLink] = {}
+        self._signing_key = signing_key
         self._tasks: list[asyncio.Task[Any]] = []
         self._serial: Any = None
         self._thread: threading.Thread | None = None
@@ -148,6 +153,9 @@ class Link:
         elif self.kind == "tcp":
             reader, self._writer = await asyncio.open_connection(self.host, self.port)
             self._tasks.append(asyncio.create_task(self._read_stream(reader)))
+        elif self.kind == "tcpin":
+            self._server = await asyncio.start_server(self._serve_client, self.host, self.port)
+            self.local_address = self._server.sockets[0].getsockname()[:2]
         else:
             self._open_serial(loop)
         if self._transport is not None:
@@ -172,6 +180,29 @@ class Link:
         self._thread = threading.Thread(target=reader, name=f"serial {self.host}", daemon=True)
         self._thread.start()
 
+    async def _serve_client(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+        """One TCP client of a ``tcpin`` link: its own parser, so two clients' byte
+        streams never mix inside one frame."""
+        parser = mavlink2.MAVLink(None)
+        parser.robust_parsing = True
+        setup_signing(parser, self._signing_key, sign_outgoing=False, require=self.require_signing)
+        self._clients[writer] = parser
+        try:
+            while not self._closing:
+                data = await reader.read(65536)
+                if not data:
+                    break
+                shared, self.parser = self.parser, parser
+                try:
+                    self.feed_stream(data, self.clock())
+                finally:
+                    self.parser = shared
+        except (ConnectionError, asyncio.CancelledError):
+            pass
+        finally:
+            self._clients.pop(writer, None)
+            writer.close()
+
     async def _read_stream(self, reader: asyncio.StreamReader) -> None:
         while True:
             data = await reader.read(65536)
@@ -187,6 +218,10 @@ class Link:
             self._transport.close()
         if self._writer is not None:
             self._writer.close()
+        if self._server is not None:
+            for w in list(self._clients):
+                w.close()
+            self._server.close()
         if self._serial is not None:
             if self._thread is not None:
                 self._thread.join(timeout=1.0)
@@ -306,6 +341,10 @@ class Link:
                 if self._writer is not None:
                     self._writer.write(data)
                     n = 1
+            elif self.kind == "tcpin":
+                for w in list(self._clients):
+                    w.write(data)
+                    n += 1
             elif self._serial is not None:
                 self._serial.write(data)
                 n = 1
@@ -316,8 +355,8 @@ class Link:
         return n
 
     def describe(self) -> str:
-        if self.local_address and self.kind == "udpin":
-            return f"udpin:{self.local_address[0]}:{self.local_address[1]}"
+        if self.local_address and self.kind in ("udpin", "tcpin"):
+            return f"{self.kind}:{self.local_address[0]}:{self.local_address[1]}"
         return self.url
 
 
@@ -430,16 +469,16 @@ class UdpOut:
 
 # ---------------------------------------------------------------------- helpers
 def parse_url(url: str) -> tuple[str, str, int, int]:
-    """(kind, host, port, baud) of a link URL; kind is udpin/udpout/tcp/serial."""
+    """(kind, host, port, baud) of a link URL; kind is udpin/udpout/tcp/tcpin/serial."""
     for prefix, kind in (("udpin:", "udpin"), ("udp:", "udpin"), ("udpout:", "udpout"),
-                         ("tcp:", "tcp")):
+                         ("tcpin:", "tcpin"), ("tcp:", "tcp")):
         if url.startswith(prefix):
             rest = url[len(prefix):]
             host, _, port = rest.rpartition(":")
             if not port.isdigit() or not host:
                 raise ValueError(f"{url}: expected {prefix}HOST:PORT")
             return kind, host, int(port), 0
-    if url.startswith(("tcpin:", "udpbcast:", "wsserver:")):
+    if url.startswith(("udpbcast:", "wsserver:")):
         raise ValueError(f"{url}: unsupported link type")
     path, _, baud = url.partition(",")
     if not path:
