@@ -19,8 +19,8 @@ def add_commands(sub: Any) -> None:
     """Add ``monitor`` and ``demo`` to the ``groundfdi`` subcommands."""
     m = sub.add_parser("monitor", help="live monitor: listen to aircraft, diagnose, alarm")
     m.add_argument("--connect", action="append", metavar="URL",
-                   help=f"MAVLink link (repeatable): udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, tcpin:HOST:PORT, "
-                        f"/dev/ttyUSB0[,BAUD] (default {DEFAULT_CONNECT})")
+                   help="MAVLink link (repeatable): udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, "
+                        f"tcpin:HOST:PORT, /dev/ttyUSB0[,BAUD] (default {DEFAULT_CONNECT})")
     m.add_argument("--config", help="monitor.toml (default: configs/monitor.toml)")
     m.add_argument("--alarm-log", help="append-only JSONL alarm log (default: the config's alarm_log)")
     m.add_argument("--statustext-out", action="append", metavar="URL",
