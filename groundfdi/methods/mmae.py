@@ -191,6 +191,17 @@ class LowPassBank:
         self.z = self.f @ self.z + self._g_col * u
         return y
 
+    def step_matrix(self) -> np.ndarray:
+        """[[H, J], [F, G]]: one product over the stacked [z; u] gives [y; z⁺], for callers
+        that fold the filter into a larger per-sample product."""
+        order = self.f.shape[0]
+        m = np.zeros((order + 1, order + 1))
+        m[0, :order] = self.h
+        m[0, order] = self.j
+        m[1:, :order] = self.f
+        m[1:, order] = self.g
+        return m
+
 
 def res_values(e_p: np.ndarray, e_r: np.ndarray, e_phi: np.ndarray, w: Sequence[float]) -> np.ndarray:
     """RES_i = [e_p, e_r, e_φ] W [e_p, e_r, e_φ]ᵀ with diagonal W = diag(w) (13);
@@ -383,11 +394,7 @@ class MMAE:
         lp = self.lowpass
         order = lp.f.shape[0]
         # Bessel step as one product over Zu = [z (order rows); u (1 row)]: [y; z⁺]
-        self._lp_m = np.zeros((order + 1, order + 1))
-        self._lp_m[0, :order] = lp.h
-        self._lp_m[0, order] = lp.j
-        self._lp_m[1:, :order] = lp.f
-        self._lp_m[1:, order] = lp.g
+        self._lp_m = lp.step_matrix()
         self._lp_z = np.zeros((order + 1, lp.z.shape[1]))
 
     @property

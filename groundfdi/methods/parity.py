@@ -72,11 +72,7 @@ class ParityRollRate:
         lp = self.lowpass
         order = lp.f.shape[0]
         # Bessel step as one product over [z; u] -> [y; z⁺] (one channel)
-        self._lp_m = np.zeros((order + 1, order + 1))
-        self._lp_m[0, :order] = lp.h
-        self._lp_m[0, order] = lp.j
-        self._lp_m[1:, :order] = lp.f
-        self._lp_m[1:, order] = lp.g
+        self._lp_m = lp.step_matrix()
         self._lp = np.zeros((order + 1, 1))
 
     def initialise(self, cmd: np.ndarray, p: float, r: float, phi: float) -> None:
