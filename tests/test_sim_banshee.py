@@ -143,22 +143,11 @@ def test_fast_path_is_the_logged_samples(logs: dict) -> None:
 
 def test_fast_path_equals_the_project_decoder_on_the_log(logs: dict) -> None:
     """signals() is what groundfdi's own Decoder makes of the packed log."""
-    from groundfdi.profile import load_profile
-    from groundfdi.telemetry.decode import Decoder
-    from groundfdi.telemetry.tlog import read_source
+    from logtools import decoded_signals
 
     name = "banshee_ramp"
     log, _, _ = logs[name]
-    dec = Decoder(load_profile("banshee").telemetry)
-    got: dict[str, tuple[list[float], list[float]]] = {}
-    for recv_t, msg in read_source(log):
-        r = dec.decode(msg, recv_t)
-        if r is None:
-            continue
-        tb, updates, _ = r
-        for k, v in updates:
-            got.setdefault(k, ([], []))[0].append(tb)
-            got[k][1].append(v)
+    got = decoded_signals(log, "banshee")
     sig = b.run(b.scenario_params(name)).signals()
     assert set(sig) <= set(got)
     t_from = b.scenario_params(name).boot_offset_s + 1.5  # the decoder's source fallback

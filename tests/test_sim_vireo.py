@@ -429,21 +429,10 @@ def test_stuck_elevon_visible_in_decoded_log(right_m5_level: tuple[Path, Path], 
 def test_project_decoder_with_the_vireo_profile_reads_what_was_simulated(
         right_m5_level: tuple[Path, Path], right_m5_run: VireoRun) -> None:
     """The PWM map here and in configs/vireo.toml agree: the Decoder gives run.contract()."""
-    from groundfdi.profile import load_profile
-    from groundfdi.telemetry.decode import Decoder
-    from groundfdi.telemetry.tlog import read_source
+    from logtools import decoded_signals
 
     log, _ = right_m5_level
-    dec = Decoder(load_profile("vireo").telemetry)
-    got: dict[str, tuple[list[float], list[float]]] = {}
-    for recv_t, msg in read_source(log):
-        r = dec.decode(msg, recv_t)
-        if r is None:
-            continue
-        tb, updates, _ = r
-        for k, v in updates:
-            got.setdefault(k, ([], []))[0].append(tb)
-            got[k][1].append(v)
+    got = decoded_signals(log, "vireo")
     run = right_m5_run
     c = run.contract()
     for k in ("roll", "p", "r", "elevon_left", "elevon_right"):
