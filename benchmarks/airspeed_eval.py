@@ -4,7 +4,7 @@ Banshee simulator's fast path. Writes its tables into docs/airspeed.md between t
 
     python benchmarks/airspeed_eval.py [--hours 20] [--trials 4] [--write-profile]
 
-1. calibrate on fault-free flights (seeds 100-111, 4 turbulence classes, wind 0-12 m/s);
+1. calibrate on fault-free flights (seeds 100-147 by default, 12 h, 4 turbulence classes, wind 0-12 m/s);
 2. false alarms: >= 20 h of *other* fault-free flights (seeds from 1000);
 3. detection limits per turbulence class: smallest step A_s (45) and ramp A_r (46, 0.5 m/s^2)
    detected in every trial, with delays;
@@ -32,7 +32,7 @@ from groundfdi.sim import banshee as sim  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 DOC = ROOT / "docs" / "airspeed.md"
-CAL_SEEDS = list(range(100, 112))
+CAL_SEED0 = 100
 
 
 def false_alarms(P, prof, hours: float, duration_s: float = 900.0) -> tuple[list[str], dict]:
@@ -105,22 +105,25 @@ def main() -> None:
     ap.add_argument("--write-profile", action="store_true", help="write the calibration into configs/banshee.toml")
     ap.add_argument("--calibrate-only", action="store_true")
     ap.add_argument("--pfa-per-hour", type=float, default=None, help="calibration target (default: the profile's)")
+    ap.add_argument("--cal-flights", type=int, default=48, help="calibration flights (15 min each, seeds from 100)")
     ap.add_argument("--marker", default="eval", help="docs/airspeed.md section <!-- MARKER:begin/end -->")
     a = ap.parse_args()
     t0 = time.perf_counter()
     prof = banshee()
     base = prof.pipelines["airspeed"]
     pfa = base.pfa_per_hour if a.pfa_per_hour is None else a.pfa_per_hour
-    P, report = calibrated(prof, CAL_SEEDS, pfa_per_hour=pfa, params=base, duration_s=900.0)
+    cal_seeds = list(range(CAL_SEED0, CAL_SEED0 + a.cal_flights))
+    cal_txt = f"seeds {cal_seeds[0]}-{cal_seeds[-1]}"
+    P, report = calibrated(prof, cal_seeds, pfa_per_hour=pfa, params=base, duration_s=900.0)
     if a.write_profile:
         from groundfdi.profile.edit import set_values
 
         changes = {f"pipelines.airspeed.{k}": getattr(P, k) for k in (
             "scale0", "theta_uu0", "ar_r1", "ar_r2", "ar_r3", "weibull_k", "weibull_b", "weather_ref",
-            "weather_exponent", "reset_axis_r", "reset_axis_slope")}
+            "weather_exponent", "reset_axis_r", "reset_axis_slope", "alarm_joint_level")}
         set_values(ROOT / "configs" / "banshee.toml", ROOT / "configs" / "banshee.toml", changes,
-                   note="calibrated on simulated flights seeds 100-111 (benchmarks/airspeed_eval.py)")
-    out = ["### Calibration (seeds 100-111, 3 h fault-free)", "", "```", report, "```", ""]
+                   note=f"calibrated on simulated flights {cal_txt} (benchmarks/airspeed_eval.py)")
+    out = [f"### Calibration ({cal_txt}, {len(cal_seeds) * 0.25:g} h fault-free)", "", "```", report, "```", ""]
     print(report, flush=True)
     if a.calibrate_only:
         return

@@ -129,6 +129,8 @@ def test_calibrate_fits_and_writes_a_loadable_profile(tmp_path: Path) -> None:
     assert 0.9 < cal.scale0 < 1.1
     assert all(k > 0 for k in cal.weibull_k) and all(b > 0 for b in cal.weibull_b)
     assert cal.ar_r1 != [0.0]
+    assert 0.0 < cal.alarm_joint_level <= 1.0  # operator-alarm level: never looser than each gamma_i
+    assert "alarm_joint_level" in report
 
 
 def test_alarm_rule_any_raises_on_r1_alone(prof) -> None:
@@ -136,3 +138,17 @@ def test_alarm_rule_any_raises_on_r1_alone(prof) -> None:
     fp = flight(4246, duration_s=240, turbulence="none", faults=(sim.Fault("step", 150.0, 6.0),))
     o = run_flight(p, prof, fp)
     assert o.first.get("airspeed_sensor", math.inf) < 150.0 + 40.0
+
+
+def test_joint_level_scales_the_r1_r2_alarm(prof) -> None:
+    """alarm_joint_level = 1 is the paper's rule (each residual at its own gamma); below 1 the
+    operator alarm needs every alarm residual above that fraction of its gamma, so it comes no later."""
+    fp = flight(4247, duration_s=240, turbulence="none", faults=(sim.Fault("step", 150.0, 4.0),))
+    data = sim.run(fp)
+    base = prof.pipelines["airspeed"]
+    t_paper = run_flight(replace(base, alarm_joint_level=1.0), prof, fp, data=data).first.get("airspeed_sensor")
+    o = run_flight(replace(base, alarm_joint_level=0.3), prof, fp, data=data)
+    t_low = o.first.get("airspeed_sensor")
+    assert t_low is not None and 150.0 <= t_low <= 190.0
+    assert t_paper is None or t_paper >= t_low
+    assert set(o.first) == {"airspeed_sensor"}

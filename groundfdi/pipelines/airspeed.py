@@ -135,6 +135,14 @@ class AirspeedParams:
                                     units="s", lo=1.0)
     alarm_residuals: list[str] = param(["r1", "r2"], doc="residuals whose H1 raises the airspeed_sensor alarm")
     alarm_rule: Literal["all", "any"] = param("all", doc="all (paper) or any of alarm_residuals")
+    alarm_joint_level: float = param(1.0, doc="with alarm_rule all: the airspeed_sensor alarm needs every "
+                                     "alarm residual above this fraction of its own threshold (1 = each at "
+                                     "its own gamma, the paper's rule); calibrate fits it to the Weibull tail "
+                                     "of min_i g_i/gamma_i for the per-hour target, never above 1",
+                                     lo=0.01, hi=1.0)
+    alarm_joint_fit: bool = param(False, doc="calibrate writes its fitted alarm_joint_level (otherwise it only "
+                                  "reports it and writes 1): off, the fitted level let one fault-free alarm "
+                                  "through in 20 h of held-out flights (docs/airspeed.md)")
     isolation_hold_s: float = param(5.0, doc="a GPS or propulsion signature must hold this long", units="s",
                                     lo=0.0)
     # --- reset to normal (47)-(48)
@@ -392,16 +400,20 @@ class AirspeedPipeline(Pipeline):
         scale_dev = arm1 and abs(self.ekf.x[2] - p.scale0) > p.scale_guard
         theta_dev = armed and abs(self.observer.theta_uu - p.theta_uu0) > p.theta_guard
         d = (arm1 and (g1 > gam[0] or scale_dev), armed and (g2 > gam[1] or theta_dev), arm1 and g3 > gam[2])
+        jl = p.alarm_joint_level
+        dj = d if jl >= 1.0 else (arm1 and (g1 > jl * gam[0] or scale_dev),
+                                  armed and (g2 > jl * gam[1] or theta_dev), arm1 and g3 > jl * gam[2])
         ff = p.freeze_fraction
         half = (arm1 and (g1 > ff * gam[0] or g3 > ff * gam[2] or scale_dev)) or (
             armed and (g2 > ff * gam[1] or theta_dev))
 
         # diagnosis (Table II) and reset to normal (47)-(48)
         if self.diagnosis is None:
-            diag = self._isolate(d, (g1 < ff * gam[0], g2 < ff * gam[1]), t)
+            diag = self._isolate(d, (g1 < ff * gam[0], g2 < ff * gam[1]), t, dj)
             if diag is not None:
                 self.diagnosis, self._diag_since, self._normal_since = diag, t, None
-                self._fired = tuple(f"R{i + 1}" for i in range(3) if d[i])
+                fired = dj if diag == "airspeed_sensor" else d
+                self._fired = tuple(f"R{i + 1}" for i in range(3) if fired[i])
                 self._freeze(True, t)
         if self.diagnosis is not None:
             self.reset_test.push(t, np.array((r1, r2)))
@@ -433,6 +445,16 @@ class AirspeedPipeline(Pipeline):
                 timeout = self._frozen_since is not None and t - self._frozen_since > p.freeze_timeout_s
                 if timeout or (low and t - self._low_since >= p.unfreeze_hold_s):
                     self._freeze(False, t)
+                    if timeout:
+                        # the estimators were frozen on a state the residuals disagree with and no fault
+                        # was diagnosed: relearn from now. Without this the statistics of the old window
+                        # re-froze them at once and the rollback restored the same stale state, so a wrong
+                        # wind stayed frozen for the rest of the flight (fault-free false alarms).
+                        self._history.clear()
+                        self.glrt.reset()
+                        self.whitener.reset()
+                        self._acc = [0.0, 0.0, 0.0]
+                        self._acc_n = 0
             s["r4_r1"] = s["r4_r2"] = math.nan
 
         x = self.ekf.x
@@ -446,7 +468,8 @@ class AirspeedPipeline(Pipeline):
         s["armed"] = 1.0 if armed else 0.0
         return self._verdicts(t)
 
-    def _isolate(self, d: tuple[bool, bool, bool], quiet: tuple[bool, bool], t: float) -> str | None:
+    def _isolate(self, d: tuple[bool, bool, bool], quiet: tuple[bool, bool], t: float,
+                 dj: tuple[bool, bool, bool] | None = None) -> str | None:
         """Table II signatures; the pitot alarm follows ``alarm_rule`` over ``alarm_residuals``.
 
         GPS (R1 + R3) and propulsion (R2 + R3) also need the third residual quiet (its GLRT
@@ -454,9 +477,10 @@ class AirspeedPipeline(Pipeline):
         and R3 move first and R2 follows only once the observer runs open loop.
         """
         p: AirspeedParams = self.params
-        sel = [d[i] for i in self._alarm_idx]
-        pitot = all(sel) if p.alarm_rule == "all" else any(sel)
-        if pitot and not (d[2] and not (d[0] and d[1])):
+        if p.alarm_rule == "all":
+            if all((d if dj is None else dj)[i] for i in self._alarm_idx):
+                return "airspeed_sensor"
+        elif any(d[i] for i in self._alarm_idx) and not (d[2] and not (d[0] and d[1])):
             return "airspeed_sensor"
         since = self._sig_since
         for name, on in (("gps", d[0] and d[2] and quiet[1]), ("propulsion", d[1] and d[2] and quiet[0])):
@@ -707,6 +731,33 @@ def calibrate_streams(streams: list[SignalStream], profile: Any, pfa_per_hour: f
             f"fixed gamma = {threshold(b_fixed, pooled.k, p_fa):.2f}, at s_ref gamma = "
             f"{threshold(b_ref, pooled.k, p_fa):.2f}; largest fault-free statistic "
             f"{max(f[f'max_{k}'] for f in per_flight):.2f}")
+    # joint operator-alarm level: the tail of min_i g_i / gamma_i(s) over the alarm residuals, pooled over
+    # the flights (each ratio already carries the per-flight weather scaling of the threshold)
+    joint_level = 1.0
+    if base.alarm_rule == "all":
+        z_all = []
+        for i in keep:
+            r, m = runs[i], armed[i]
+            s_f = np.asarray(r["turbulence"][m], dtype=float)
+            z = np.full(s_f.size, np.inf)
+            for k in base.alarm_residuals:
+                j = RESIDUALS.index(k)
+                g0 = threshold(bs[j], ks[j], p_fa)
+                kap = kappas[j] if base.threshold_mode == "weather" else 0.0
+                ratio = np.clip(np.where(s_f > 0, s_f, s_ref) / s_ref, base.weather_ratio_lo, base.weather_ratio_hi)
+                z = np.minimum(z, r[f"glrt_{k}"][m] / (g0 * ratio**kap))
+            z_all.append(z)
+        z_pool = np.concatenate(z_all)
+        jfit = fit_weibull_tail(z_pool, base.tail_fraction, n_eff=z_pool.size / per_window)
+        # the point estimate of the tail is not enough here (it let fault-free held-out flights through):
+        # the level is the extrapolation with the 99 % confidence bounds on the safe side (k low, b high)
+        point = threshold(jfit.b, jfit.k, p_fa)
+        fitted = min(1.0, threshold(jfit.b_ci[1], jfit.k_ci[0], p_fa))
+        joint_level = fitted if base.alarm_joint_fit else 1.0
+        lines.append(f"operator alarm ({'+'.join(base.alarm_residuals)}): min g_i/gamma_i tail k = {jfit.k:.3f} "
+                     f"[{jfit.k_ci[0]:.3f}, {jfit.k_ci[1]:.3f}], b = {jfit.b:.4f} [{jfit.b_ci[0]:.4f}, "
+                     f"{jfit.b_ci[1]:.4f}] (99 %), largest fault-free {float(z_pool.max()):.3f}; level {point:.3f} "
+                     f"(point fit), {fitted:.4f} (99 % bounds) -> alarm_joint_level = {joint_level:g}")
     # reset ellipse (48): 1.5 x the 99.9 % quantile of fault-free |level| and |slope|
     ax_r, ax_s = [], []
     for k in ("r1", "r2"):
@@ -727,6 +778,7 @@ def calibrate_streams(streams: list[SignalStream], profile: Any, pfa_per_hour: f
         pre + "pfa_per_hour": pfa_per_hour, pre + "weibull_k": ks, pre + "weibull_b": bs,
         pre + "weather_ref": round(s_ref, 5), pre + "weather_exponent": kappas,
         pre + "reset_axis_r": ax_r, pre + "reset_axis_slope": ax_s,
+        pre + "alarm_joint_level": round(joint_level, 4),
     }
     return CalibrationResult(values, "\n".join(lines), per_flight)
 
