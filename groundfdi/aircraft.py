@@ -4,8 +4,8 @@ The aircraft owns its decoder, its ``SignalState``, its pipelines and their
 alarm states. ``handle(msg, recv_t, t_rel)`` does, per message:
 
 1. link bookkeeping (count, rate, last heard);
-2. drop duplicates (same component, message id and sequence number as the
-   previous packet) and, for messages with a boot clock, out-of-order samples
+2. drop duplicates (same component, message id, sequence number and payload
+   as the previous packet) and, for messages with a boot clock, out-of-order samples
    (older than the last of that message type);
 3. detect a reboot (boot clock back by more than ``REBOOT_BACK_S``): the
    pipelines and signals are reset and an info event is emitted;
@@ -91,7 +91,7 @@ class Aircraft:
                 self._by_trigger[trig].append(p)
         self._ticked = [p for p in self.pipelines if getattr(p, "tick_s", 0.0) > 0]
         self._next_tick = -math.inf
-        self._last_seq: dict[int, tuple[int, int]] = {}
+        self._last_seq: dict[int, tuple[int, int, bytes | None]] = {}
         self._last_t: dict[str, float] = {}
         self._timed_seen = False
         self.t = math.nan  # latest sample time (boot clock)
@@ -119,7 +119,9 @@ class Aircraft:
             link.first_heard = recv_t
         link.last_heard = recv_t
         self.t_rel = t_rel
-        key = (hdr.msgId, hdr.seq)
+        # a duplicate is the previous packet of this component again: same id, sequence
+        # number and payload (senders that never advance seq are not duplicates)
+        key = (hdr.msgId, hdr.seq, msg.get_payload())
         if self._last_seq.get(hdr.srcComponent) == key:
             link.duplicates += 1
             return []

@@ -42,7 +42,9 @@ class MavEmitter:
             self.mav.signing.sign_outgoing = True
 
     def send(self, t_unix: float, msg: mavlink2.MAVLink_message) -> None:
-        self.sink(t_unix, bytes(msg.pack(self.mav, force_mavlink1=self.mavlink1)))
+        data = bytes(msg.pack(self.mav, force_mavlink1=self.mavlink1))
+        self.mav.seq = (self.mav.seq + 1) % 256  # pack() does not advance it (MAVLink.send does)
+        self.sink(t_unix, data)
 
     # --- contract messages (SI arguments) ---
     def heartbeat(self, t: float, mav_type: int = mavlink2.MAV_TYPE_FIXED_WING) -> None:
