@@ -11,6 +11,10 @@ Pipelines return ``Verdict``s (a test's H0/H1 decision per step); for each
 - staleness: while a pipeline reports stale inputs it raises one
   ``inputs_stale`` info event; pending raises are forgotten and no fault
   alarm can be raised; alarms already raised stay raised (we do not know).
+  A pipeline that has never had fresh inputs (a link coming up, one message
+  type arriving before the others) raises no ``inputs_stale``: it has not
+  started yet, and a signal that never comes is the ``health`` pipeline's
+  ``signal_missing``.
 
 The per-pipeline values come from the pipeline's parameters when they have
 ``alarm_raise_s`` / ``alarm_clear_s`` / ``alarm_latch`` fields, else the
@@ -49,19 +53,21 @@ class PipelineAlarms:
     latch: bool = False
     states: dict[str, AlarmState] = field(default_factory=dict)
     stale_raised: bool = False
+    started: bool = False  # has had fresh inputs at least once
 
     def update(
         self, verdicts: list[Verdict], stale: bool, stale_reason: str, t: float, t_rel: float
     ) -> list[Event]:
         events: list[Event] = []
         if stale:
-            if not self.stale_raised:
+            if not self.stale_raised and self.started:
                 self.stale_raised = True
                 events.append(self._event(t, t_rel, "inputs_stale", stale_reason or "inputs", "raised",
                                           "info", f"{self.pipeline}: inputs stale ({stale_reason})"))
             for st in self.states.values():
                 st.active_since = math.nan
             return events
+        self.started = True
         if self.stale_raised:
             self.stale_raised = False
             events.append(self._event(t, t_rel, "inputs_stale", stale_reason or "inputs", "cleared",

@@ -39,13 +39,19 @@ def test_latched_alarm_never_clears():
     assert [e.state for e in ev] == ["raised"]
 
 
+def test_not_started_is_not_stale():
+    al = PipelineAlarms(1, "airspeed", raise_after_s=0.3)
+    # stale from the first step (inputs not all there yet): no event, no alarm
+    assert run(al, [True] * 10, stale_at=set(range(0, 10))) == []
+
+
 def test_stale_inputs_block_raising_and_emit_info_once():
     al = PipelineAlarms(1, "airspeed", raise_after_s=0.3)
-    ev = run(al, [True] * 10, stale_at=set(range(0, 10)))
+    ev = run(al, [False] + [True] * 10, stale_at=set(range(1, 11)))
     assert [(e.fault, e.state, e.severity) for e in ev] == [("inputs_stale", "raised", "info")]
     # fresh again: info cleared, then the fault needs its full raise time from scratch
     ev = []
-    for i in range(10, 20):
+    for i in range(11, 21):
         ev += al.update(v(True), False, "", i * 0.1, i * 0.1)
     assert [(e.fault, e.state) for e in ev] == [("inputs_stale", "cleared"), ("airspeed_sensor", "raised")]
-    assert ev[1].time_boot_s >= 1.0 + 0.3 - 1e-9
+    assert ev[1].time_boot_s >= 1.1 + 0.3 - 1e-9
