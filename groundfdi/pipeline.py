@@ -14,7 +14,6 @@ manager then raises an "inputs stale" info event and no fault alarm.
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from typing import Any, ClassVar
 
 from .events import Verdict
@@ -92,6 +91,3 @@ def _load_builtin() -> None:
 
     for mod in pkgutil.iter_modules(pipelines.__path__):
         importlib.import_module(f"{pipelines.__name__}.{mod.name}")
-
-
-PipelineFactory = Callable[[Any, Any], Pipeline]

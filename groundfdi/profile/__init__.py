@@ -30,7 +30,6 @@ __all__ = [
     "load_profile",
     "load_monitor_config",
     "find_config",
-    "CONFIG_DIRS",
 ]
 
 PACKAGE_CONFIGS = Path(__file__).resolve().parent.parent.parent / "configs"
@@ -44,8 +43,6 @@ def _config_dirs() -> list[Path]:
             out.append(d)
     return out
 
-
-CONFIG_DIRS = _config_dirs
 
 
 @dataclass

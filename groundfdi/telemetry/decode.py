@@ -24,7 +24,6 @@ from typing import Any
 
 from ..atmosphere import airspeed_from_dp, isa_density
 from ..profile import ServoMap, TelemetryMap
-from ..signals import SIGNALS
 
 FALLBACK_S = 2.0
 G0 = 9.80665
@@ -280,7 +279,3 @@ def _servo_handler(maps: list[tuple[str, ServoMap, float]]) -> Callable[[Any, fl
         return out
 
     return handler
-
-
-def known_signal(name: str) -> bool:
-    return name in SIGNALS
