@@ -110,3 +110,42 @@ def test_gain_bound_63() -> None:
     pos = ThrustModel(75.0, 1.6, 0.66, 0.19, +0.05)
     b2 = gain_lower_bound(pos, rho_max=1.3, u_max=80.0, n_max=130.0, theta_uu_max=0.1)
     assert b2 == pytest.approx(gamma1 * 0.1 + 0.05 * 1.3 * 0.66**3 * 130.0 / 75.0)
+
+
+def _du(u: float, n: float, pitch: float, theta: float) -> float:
+    """du/dt of (36) without the gain term, by the formula written out independently."""
+    f1 = RHO * MODEL.wing_area * u * u / (2 * MODEL.mass)
+    return -G * math.sin(pitch) + MODEL.thrust(n, u, RHO) / MODEL.mass + f1 * theta
+
+
+def test_damping_matches_a_numerical_derivative_of_the_model() -> None:
+    obs = ThrustObserver(MODEL, gain=0.3, adaptation_gain=0.0, theta_uu=-0.02)
+    obs.initialise(41.0)
+    h = 1e-4
+    numeric = -(_du(41.0 + h, 70.0, 0.03, -0.02) - _du(41.0 - h, 70.0, 0.03, -0.02)) / (2 * h)
+    assert obs.damping(70.0, RHO) == pytest.approx(numeric, rel=1e-6)
+
+
+def test_frozen_closed_loop_observer_passes_lambda_over_l_plus_lambda_of_a_bias() -> None:
+    """Parameters frozen, gain term kept: a constant pitot bias b reaches R2 as lambda/(L + lambda) b."""
+    n, pitch, theta, L = 70.0, 0.03, -0.02, 0.3
+    # the true airspeed: the model's equilibrium at this n and pitch
+    u_true = MODEL.steady_airspeed(theta, n, pitch, RHO)
+    obs = ThrustObserver(MODEL, gain=L, adaptation_gain=2e-5, theta_uu=theta)
+    obs.open_loop_when_frozen = False
+    obs.frozen = True
+    obs.initialise(u_true)
+    lam = obs.damping(n, RHO)
+    b = 2.0
+    for _ in range(5000):  # 200 s at 25 Hz
+        r2 = obs.step(u_true + b, n, pitch, RHO, 0.04)
+    assert obs.theta_uu == theta  # frozen parameters
+    # small-signal share, so compare with a tolerance for the curvature of the drag term
+    assert r2 == pytest.approx(lam / (L + lam) * b, rel=0.05)
+    # and open loop (the paper's freeze) the whole bias stays in R2
+    obs2 = ThrustObserver(MODEL, gain=L, adaptation_gain=2e-5, theta_uu=theta)
+    obs2.frozen = True
+    obs2.initialise(u_true)
+    for _ in range(5000):
+        r2o = obs2.step(u_true + b, n, pitch, RHO, 0.04)
+    assert r2o == pytest.approx(b, abs=1e-3)

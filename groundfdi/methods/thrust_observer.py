@@ -27,10 +27,13 @@ Observer (32)/(36), with the adaptation law (33):
 It is discretised with classical RK4 over the sample interval actually received,
 inputs held over the interval. R2 is the innovation v_pitot - u_hat of the predicted
 estimate (before this sample's correction enters). While ``frozen`` (adaptation halt,
-Section VIII) the parameters stay fixed and the L term is dropped, so u_hat runs open
-loop on the thrust model and R3 = a_hat D_hat - u_hat (38, corrected) no longer
-depends on the pitot. The parameters are projected onto |Th| <= theta_max, the bound
-the stability proof (Appendix B) assumes.
+Section VIII) the parameters stay fixed. With ``open_loop_when_frozen`` (the paper) the L
+term is dropped too, so u_hat runs open loop on the thrust model and R3 = a_hat D_hat -
+u_hat (38, corrected) no longer depends on the pitot; without it the L term stays and a
+constant pitot bias b reaches R2 as lambda/(L + lambda) b, lambda = -d(du/dt)/du the
+model's own damping (``damping``), with no open-loop drift of the model. The
+parameters are projected onto |Th| <= theta_max, the bound the stability proof
+(Appendix B) assumes.
 
 Gain bound (63): with gamma_1 = rho S u_max / m the Lipschitz constant of F_1 (51),
 
@@ -111,6 +114,7 @@ class ThrustObserver:
         self.theta_uu = theta_uu
         self.theta_uua = theta_uua
         self.frozen = False
+        self.open_loop_when_frozen = True
         self.innovation = 0.0
 
     def initialise(self, u: float) -> None:
@@ -125,7 +129,7 @@ class ThrustObserver:
         return False
 
     def _rates(self, u: float, th1: float, th2: float, v_pitot: float, n: float, sin_pitch: float,
-               rho: float, alpha: float, closed: bool) -> tuple[float, float, float]:
+               rho: float, alpha: float, closed: bool, adapt: bool) -> tuple[float, float, float]:
         md = self.model
         m = md.mass
         d = md.prop_diameter
@@ -136,8 +140,17 @@ class ThrustObserver:
             return du, 0.0, 0.0
         e = v_pitot - u
         du += self.gain * e
+        if not adapt:
+            return du, 0.0, 0.0
         k = self.adaptation_gain
         return du, k * f1 * e, (k * f2 * e if self.two_parameter else 0.0)
+
+    def damping(self, n: float, rho: float) -> float:
+        """lambda = -d(du_hat/dt)/du_hat of the model at u_hat (without the gain term) [1/s]."""
+        md = self.model
+        u = self.u_hat
+        return -(md.k_t1 * rho * md.prop_diameter**3 * n / md.mass
+                 + rho * md.wing_area * u * self.theta_uu / md.mass)
 
     def step(self, v_pitot: float, n: float, pitch: float, rho: float, dt: float, alpha: float = 0.0) -> float:
         """Advance the observer by ``dt`` seconds with RK4; returns R2 = v_pitot - u_hat (prior)."""
@@ -146,12 +159,13 @@ class ThrustObserver:
         self.innovation = r2
         if dt <= 0.0:
             return r2
-        closed = not self.frozen
+        adapt = not self.frozen
+        closed = adapt or not self.open_loop_when_frozen
         sp = math.sin(pitch)
         if not self.two_parameter:
             alpha = 0.0
         t1, t2 = self.theta_uu, self.theta_uua
-        args = (v_pitot, n, sp, rho, alpha, closed)
+        args = (v_pitot, n, sp, rho, alpha, closed, adapt)
         k1 = self._rates(u0, t1, t2, *args)
         h = 0.5 * dt
         k2 = self._rates(u0 + h * k1[0], t1 + h * k1[1], t2 + h * k1[2], *args)
@@ -159,7 +173,7 @@ class ThrustObserver:
         k4 = self._rates(u0 + dt * k3[0], t1 + dt * k3[1], t2 + dt * k3[2], *args)
         w = dt / 6.0
         self.u_hat = u0 + w * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
-        if closed:
+        if adapt:
             tm = self.theta_max
             self.theta_uu = min(max(t1 + w * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1]), -tm), tm)
             self.theta_uua = min(max(t2 + w * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2]), -tm), tm)

@@ -41,6 +41,7 @@ from ..atmosphere import G0 as G
 from ..atmosphere import RHO0, isa_density
 from ..events import Verdict
 from ..methods.glrt import PreWhitener, SlidingCauchyGLRT
+from ..methods.level_test import LevelTest
 from ..methods.reset_test import ResetTest
 from ..methods.thrust_observer import ThrustModel, ThrustObserver, gain_lower_bound
 from ..methods.weibull_threshold import RunningRMS, WeatherFollowingThreshold, p_fa_per_decision
@@ -123,6 +124,33 @@ class AirspeedParams:
     weather_tau_s: float = param(60.0, doc="averaging time of the turbulence index", units="s", lo=1.0)
     weather_mean_tau_s: float = param(2.0, doc="high-pass time constant of the turbulence index: RMS of "
                                       "az + g cos(theta)/cos(phi) about its running mean", units="s", lo=0.05)
+    # --- level test beside the GLRT (groundfdi/methods/level_test.py; not in the paper)
+    level_test: bool = param(True, doc="run the level (mean-shift) test on R1, R2, R3 beside the GLRT: H1 when "
+                             "the EMA of a residual leaves level_k m(s), m(s) = scale0 + scale1 s, s the "
+                             "turbulence index")
+    level_tau_s: float = param(10.0, doc="time constant of the residual levels (EMA)", units="s", lo=0.1)
+    level_k: float = param(1.5, doc="level threshold as a multiple of the fault-free scale m(s) (calibrate: "
+                           "Gumbel extrapolation of the per-flight maxima to pfa_per_hour, at least level_margin)",
+                           lo=0.1)
+    level_margin: float = param(1.25, doc="calibrate: level_k is at least this (x the envelope of the largest "
+                                "calibration levels)", lo=1.0)
+    level_scale0: list[float] = param([1.0, 0.5, 1.0], doc="fault-free scale of the R1, R2, R3 levels: the "
+                                      "envelope of the per-flight largest |level| in calm air (calibrated)",
+                                      units="m/s")
+    level_scale1: list[float] = param([3.0, 1.0, 3.0], doc="growth of that envelope with the turbulence index "
+                                      "(calibrated)", units="s")
+    level_start_s: float = param(60.0, doc="the first this-many seconds after a residual is armed (the "
+                                 "observer's parameters and the wind still settling) use the start envelope",
+                                 units="s", lo=0.0)
+    level_start_scale0: list[float] = param([2.0, 1.0, 2.0], doc="as level_scale0 over the start window "
+                                            "(calibrated)", units="m/s")
+    level_start_scale1: list[float] = param([3.0, 1.0, 3.0], doc="as level_scale1 over the start window "
+                                            "(calibrated)", units="s")
+    level_freeze_fraction: float = param(0.6, doc="freeze both estimators when a level passes this fraction of "
+                                         "its threshold (as freeze_fraction for the GLRT)", lo=0.0, hi=1.0)
+    freeze_open_loop: bool = param(False, doc="frozen thrust observer runs open loop (paper, Sec. VIII); "
+                                   "false: only its parameters freeze and the gain term stays, so R2 keeps "
+                                   "lambda/(L + lambda) of a pitot bias without the open-loop model drift")
     # --- adaptation halt, alarm, isolation
     freeze_fraction: float = param(0.5, doc="freeze both estimators when a GLRT passes this fraction of its "
                                    "threshold", source=f"{HB} Sec. VIII (gamma_i/2)", lo=0.0, hi=1.0)
@@ -166,10 +194,15 @@ class AirspeedParams:
     alarm_clear_s: float = param(2.0, doc="alarm manager clear hysteresis", units="s", lo=0.0)
 
     def validate(self) -> None:
-        for name in ("weibull_k", "weibull_b", "weather_exponent"):
+        for name in ("weibull_k", "weibull_b", "weather_exponent", "level_scale0", "level_scale1",
+                     "level_start_scale0", "level_start_scale1"):
             v = getattr(self, name)
             if len(v) != 3:
                 raise ValueError(f"{name} to have 3 values (R1, R2, R3), got {len(v)}")
+        for a, b, name in ((self.level_scale0, self.level_scale1, ""), (self.level_start_scale0,
+                                                                     self.level_start_scale1, "start_")):
+            if min(a) < 0 or min(b) < 0 or min(x + y for x, y in zip(a, b, strict=True)) <= 0:
+                raise ValueError(f"level_{name}scale0 and level_{name}scale1 to be >= 0, not both 0 for a residual")
         if min(self.weibull_k) <= 0 or min(self.weibull_b) <= 0:
             raise ValueError("weibull_k and weibull_b to be positive")
         for name in ("reset_axis_r", "reset_axis_slope"):
@@ -225,6 +258,11 @@ class AirspeedPipeline(Pipeline):
                                        adaptation_gain=p.adaptation_gain, theta_uu=p.theta_uu0,
                                        theta_uua=p.theta_uua0, theta_max=p.theta_max,
                                        two_parameter=p.two_parameter)
+        self.observer.open_loop_when_frozen = p.freeze_open_loop
+        self.level = LevelTest(3, p.level_tau_s, p.level_k, np.asarray(p.level_scale0), np.asarray(p.level_scale1))
+        self.level_start = LevelTest(3, p.level_tau_s, p.level_k, np.asarray(p.level_start_scale0),
+                                     np.asarray(p.level_start_scale1))
+        self._t_arm = [math.inf, math.inf]  # when R2 (flight + arm delay) and R1 (wind known) were armed
         order = max(len(p.ar_r1), len(p.ar_r2), len(p.ar_r3))
         phi = np.zeros((3, order))
         for i, c in enumerate((p.ar_r1, p.ar_r2, p.ar_r3)):
@@ -256,13 +294,16 @@ class AirspeedPipeline(Pipeline):
         self.diagnosis: str | None = None  # "airspeed_sensor" | "gps" | "propulsion"
         self._diag_since = 0.0
         self._fired: tuple[str, ...] = ()
+        self._level_only = (False, False)
         self._raw = np.zeros((2, p.window * p.block))  # raw R1, R2 for the estimate
         self._acc = [0.0, 0.0, 0.0]  # block sums of R1, R2, R3
         self._acc_n = 0
         self._raw_pos = 0
+        self._raw_n = 0  # samples since the estimators froze (the fault's onset, as far as the tests know)
         self.series = {k: math.nan for k in (
             "r1", "r2", "r3", "glrt_r1", "glrt_r2", "glrt_r3", "gamma_r1", "gamma_r2", "gamma_r3",
-            "a_hat", "v_w", "psi_w", "u_hat", "theta_uu", "adapting", "turbulence", "armed", "r4_r1", "r4_r2")}
+            "a_hat", "v_w", "psi_w", "u_hat", "theta_uu", "adapting", "turbulence", "armed", "r4_r1", "r4_r2",
+            "level_r1", "level_r2", "level_r3", "h_r1", "h_r2", "h_r3", "armed_r1", "level_start")}
 
     @property
     def required(self) -> tuple[str, ...]:
@@ -287,12 +328,14 @@ class AirspeedPipeline(Pipeline):
         """After a gap: the tests start over (the estimators keep what they learnt)."""
         self.whitener.reset()
         self.glrt.reset()
+        self.level.reset()
         self.reset_test.reset()
         self._raw_pos = 0
         self._acc = [0.0, 0.0, 0.0]
         self._acc_n = 0
         self._history.clear()
         self._flying_since = None
+        self._t_arm = [math.inf, math.inf]
 
     def _freeze(self, on: bool, t: float) -> None:
         if on and not self.ekf.frozen and self._history:
@@ -361,8 +404,11 @@ class AirspeedPipeline(Pipeline):
                 var = max(sol[2], 0.1) ** 2
                 ekf.P[:] = np.diag([var, var / max(sol[0], 1.0) ** 2, p.scale0_var])
                 self._wind_ok = True
+                if self.diagnosis is None and self.ekf.frozen:
+                    self._freeze(False, t)  # a freeze before the wind was known held nothing the EKF had learnt
                 self._history.clear()  # never roll back to before the wind was known
                 self.glrt.reset()
+                self.level.reset_one(0)
                 self.whitener.reset()
                 self._acc = [0.0, 0.0, 0.0]
                 self._acc_n = 0
@@ -393,23 +439,51 @@ class AirspeedPipeline(Pipeline):
         self._raw[0, self._raw_pos] = r1
         self._raw[1, self._raw_pos] = r2
         self._raw_pos = (self._raw_pos + 1) % self._raw.shape[1]
+        self._raw_n = self._raw_n + 1 if self.ekf.frozen else 0
 
         armed = self.glrt.ready and t - self._flying_since >= p.arm_delay_s
         arm1 = armed and self._wind_ok
         g1, g2, g3 = float(g[0]), float(g[1]), float(g[2])
+        # level test: |l_i| / h_i(s), 0 while it is off or not yet filled
+        lv = self.level.update(np.array((r1, r2, r3)), dt)
+        s_clip = min(max(turb, p.weather_ratio_lo * p.weather_ref), p.weather_ratio_hi * p.weather_ref)
+        hl = self.level.thresholds(s_clip)
+        t_arm = self._t_arm
+        if armed and t_arm[0] == math.inf:
+            t_arm[0] = t
+        if arm1 and t_arm[1] == math.inf:
+            t_arm[1] = t
+        start1, start2 = t - t_arm[1] < p.level_start_s, t - t_arm[0] < p.level_start_s
+        if start1 or start2:
+            hs = self.level_start.thresholds(s_clip)
+            hl = np.array((hs[0] if start1 else hl[0], hs[1] if start2 else hl[1], hs[2] if start1 else hl[2]))
+        z1, z2, z3 = (np.abs(lv) / hl).tolist() if p.level_test and self.level.ready else (0.0, 0.0, 0.0)
         scale_dev = arm1 and abs(self.ekf.x[2] - p.scale0) > p.scale_guard
         theta_dev = armed and abs(self.observer.theta_uu - p.theta_uu0) > p.theta_guard
-        d = (arm1 and (g1 > gam[0] or scale_dev), armed and (g2 > gam[1] or theta_dev), arm1 and g3 > gam[2])
+        d = (arm1 and (g1 > gam[0] or z1 > 1.0 or scale_dev), armed and (g2 > gam[1] or z2 > 1.0 or theta_dev),
+             arm1 and (g3 > gam[2] or z3 > 1.0))
+        self._level_only = (arm1 and z1 > 1.0, arm1 and z2 > 1.0)
         jl = p.alarm_joint_level
-        dj = d if jl >= 1.0 else (arm1 and (g1 > jl * gam[0] or scale_dev),
-                                  armed and (g2 > jl * gam[1] or theta_dev), arm1 and g3 > jl * gam[2])
+        dj = d if jl >= 1.0 else (arm1 and (g1 > jl * gam[0] or z1 > 1.0 or scale_dev),
+                                  armed and (g2 > jl * gam[1] or z2 > 1.0 or theta_dev), d[2])
         ff = p.freeze_fraction
-        half = (arm1 and (g1 > ff * gam[0] or g3 > ff * gam[2] or scale_dev)) or (
-            armed and (g2 > ff * gam[1] or theta_dev))
+        lf = p.level_freeze_fraction
+        # in their start window the residuals decide but do not freeze: the wind and the drag parameter of
+        # a new airframe must be allowed to settle (a freeze there held them at their first guesses, and
+        # the airframe's own drag then looked like a fault for the rest of the flight)
+        half = (arm1 and not start1 and (g1 > ff * gam[0] or g3 > ff * gam[2] or z1 > lf or z3 > lf or scale_dev)) or (
+            armed and not start2 and (g2 > ff * gam[1] or z2 > lf or theta_dev))
+        # R2's share of a pitot bias with the gain term on: lambda / (L + lambda) (thrust_observer module doc)
+        lam = min(max(self.observer.damping(n, rho), 0.01), 1.0)
+        r2_share = lam / (p.observer_gain + lam) if not (self.observer.frozen and p.freeze_open_loop) else 1.0
 
         # diagnosis (Table II) and reset to normal (47)-(48)
         if self.diagnosis is None:
-            diag = self._isolate(d, (g1 < ff * gam[0], g2 < ff * gam[1]), t, dj)
+            quiet1 = g1 < ff * gam[0] and z1 < lf
+            # R2 quiet for a GPS diagnosis: below its freeze level and nearer 0 than the share of R1's level a
+            # pitot fault would give it (otherwise a pitot fault in rough air would be called a GPS fault)
+            quiet2 = g2 < ff * gam[1] and z2 < lf and abs(float(lv[1])) < 0.5 * r2_share * abs(float(lv[0]))
+            diag = self._isolate(d, (quiet1, quiet2), t, dj)
             if diag is not None:
                 self.diagnosis, self._diag_since, self._normal_since = diag, t, None
                 fired = dj if diag == "airspeed_sensor" else d
@@ -437,7 +511,8 @@ class AirspeedPipeline(Pipeline):
                 self._low_since = None
             elif frozen:
                 uf = p.unfreeze_fraction
-                low = not (scale_dev or theta_dev) and g1 < uf * gam[0] and g2 < uf * gam[1] and g3 < uf * gam[2]
+                low = (not (scale_dev or theta_dev) and g1 < uf * gam[0] and g2 < uf * gam[1] and g3 < uf * gam[2]
+                       and max(z1, z2, z3) < uf)
                 if not low:
                     self._low_since = None
                 elif self._low_since is None:
@@ -466,15 +541,21 @@ class AirspeedPipeline(Pipeline):
         s["adapting"] = 0.0 if self.ekf.frozen else 1.0
         s["turbulence"] = turb
         s["armed"] = 1.0 if armed else 0.0
+        s["armed_r1"] = 1.0 if arm1 else 0.0
+        s["level_start"] = (1.0 if start1 else 0.0) + (2.0 if start2 else 0.0)
+        s["level_r1"], s["level_r2"], s["level_r3"] = float(lv[0]), float(lv[1]), float(lv[2])
+        s["h_r1"], s["h_r2"], s["h_r3"] = float(hl[0]), float(hl[1]), float(hl[2])
         return self._verdicts(t)
 
     def _isolate(self, d: tuple[bool, bool, bool], quiet: tuple[bool, bool], t: float,
                  dj: tuple[bool, bool, bool] | None = None) -> str | None:
         """Table II signatures; the pitot alarm follows ``alarm_rule`` over ``alarm_residuals``.
 
-        GPS (R1 + R3) and propulsion (R2 + R3) also need the third residual quiet (its GLRT
-        below the freeze level) for ``isolation_hold_s``: at the onset of a pitot fault R1
-        and R3 move first and R2 follows only once the observer runs open loop.
+        GPS (R1 + R3) and propulsion (R2 + R3) also need the other of R1, R2 quiet for
+        ``isolation_hold_s``. R3's level is R2's minus R1's, so with one of them quiet it carries
+        the other's level: a level decision on R1 (R2) alone is the GPS (propulsion) signature
+        (R3's own thresholds, sized by the gusts R1 carries, would hide a propulsion fault
+        that R2 sees plainly). R3's GLRT still enters through ``d[2]``.
         """
         p: AirspeedParams = self.params
         if p.alarm_rule == "all":
@@ -483,12 +564,22 @@ class AirspeedPipeline(Pipeline):
         elif any(d[i] for i in self._alarm_idx) and not (d[2] and not (d[0] and d[1])):
             return "airspeed_sensor"
         since = self._sig_since
-        for name, on in (("gps", d[0] and d[2] and quiet[1]), ("propulsion", d[1] and d[2] and quiet[0])):
+        lvl = self._level_only
+        for name, on in (("gps", d[0] and (d[2] or lvl[0]) and quiet[1]),
+                         ("propulsion", d[1] and (d[2] or lvl[1]) and quiet[0])):
             if not on:
                 since.pop(name, None)
             elif t - since.setdefault(name, t) >= p.isolation_hold_s:
                 return name
         return None
+
+    def _recent(self, i: int) -> float:
+        """Median of raw R1 (i = 0) or R2 (1) since the estimators froze (at least 12 samples, at most
+        the GLRT window): the fault's size without the samples from before its onset."""
+        raw = self._raw[i]
+        n = min(max(self._raw_n, 12), raw.size)
+        idx = (self._raw_pos - 1 - np.arange(n)) % raw.size
+        return float(np.median(raw[idx]))
 
     def _verdicts(self, t: float) -> list[Verdict]:
         diag = self.diagnosis
@@ -499,18 +590,18 @@ class AirspeedPipeline(Pipeline):
                 continue
             fired = "+".join(self._fired)
             if fault == "airspeed_sensor":
-                err = float(np.median(self._raw[0]))  # pitot minus GPS-plus-wind airspeed
+                err = self._recent(0)  # pitot minus GPS-plus-wind airspeed
                 msg = f"pitot reads {err:+.1f} m/s against GPS+wind ({fired} decide H1)"
                 est = {"error_mps": round(err, 2), "residuals": list(self._fired),
-                       "r2_error_mps": round(float(np.median(self._raw[1])), 2)}
+                       "r2_error_mps": round(self._recent(1), 2)}
                 short = f"{err:+.1f}m/s {fired}"
             elif fault == "gps":
-                err = -float(np.median(self._raw[0]))
+                err = -self._recent(0)
                 msg = f"GPS ground velocity inconsistent by {err:+.1f} m/s ({fired} decide H1)"
                 est = {"error_mps": round(err, 2), "residuals": list(self._fired)}
                 short = f"GPS {err:+.1f}m/s {fired}"
             else:
-                err = float(np.median(self._raw[1]))
+                err = self._recent(1)
                 msg = f"thrust model off by {err:+.1f} m/s airspeed ({fired} decide H1)"
                 est = {"error_mps": round(err, 2), "residuals": list(self._fired)}
                 short = f"PROP {err:+.1f}m/s {fired}"
@@ -592,10 +683,12 @@ def run_stream(pipe: AirspeedPipeline, stream: SignalStream, record: Iterable[st
 def open_loop_params(p: AirspeedParams) -> AirspeedParams:
     """``p`` with every decision disabled: no freeze, no guards, no alarm (calibration runs)."""
     return replace(p, freeze_fraction=1.0, weibull_b=[1e12] * 3, threshold_mode="fixed", scale_guard=1e9,
-                   theta_guard=1e9)
+                   theta_guard=1e9, level_test=False)
 
 
-_CAL_SERIES = ("r1", "r2", "r3", "glrt_r1", "glrt_r2", "glrt_r3", "a_hat", "theta_uu", "turbulence", "armed")
+_CAL_SERIES = ("r1", "r2", "r3", "glrt_r1", "glrt_r2", "glrt_r3", "a_hat", "theta_uu", "turbulence", "armed",
+               "level_r1", "level_r2", "level_r3", "armed_r1",
+               "level_start")
 
 
 def _rolling_line(t: np.ndarray, r: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -661,6 +754,7 @@ def calibrate_streams(streams: list[SignalStream], profile: Any, pfa_per_hour: f
     """Fit initial parameters, whitening, Weibull thresholds, weather law and reset ellipse
     on fault-free signal streams (``calibrate`` on decoded logs; the benchmarks on simulated ones)."""
     from ..methods.glrt import fit_ar
+    from ..methods.level_test import envelope_law, extreme_k
     from ..methods.weibull_threshold import fit_weather_law, fit_weibull_tail, pooled_shape, threshold
 
     base: AirspeedParams = params if params is not None else profile.pipelines["airspeed"]
@@ -758,6 +852,40 @@ def calibrate_streams(streams: list[SignalStream], profile: Any, pfa_per_hour: f
                      f"[{jfit.k_ci[0]:.3f}, {jfit.k_ci[1]:.3f}], b = {jfit.b:.4f} [{jfit.b_ci[0]:.4f}, "
                      f"{jfit.b_ci[1]:.4f}] (99 %), largest fault-free {float(z_pool.max()):.3f}; level {point:.3f} "
                      f"(point fit), {fitted:.4f} (99 % bounds) -> alarm_joint_level = {joint_level:g}")
+    # level test: envelopes of the per-flight largest |level| against turbulence (start window and the
+    # rest of the flight separately), and k from a Gumbel fit of the maxima over their envelope
+    env: dict[str, list[list[float]]] = {"cruise": [[], []], "start": [[], []]}
+    norm_max: list[np.ndarray] = []
+    p_flight = []
+    for k in RESIDUALS:
+        maxima = {}
+        for phase in ("cruise", "start"):
+            m_f, s_f = [], []
+            for i in keep:
+                r = runs[i]
+                on = (r["armed_r1"] if k != "r2" else r["armed"]) > 0
+                st = r["level_start"] >= 2 if k == "r2" else np.mod(r["level_start"], 2) >= 1
+                on = on & (st if phase == "start" else ~st)
+                if on.sum() == 0:
+                    continue
+                tb = np.clip(r["turbulence"][on], base.weather_ratio_lo * s_ref, base.weather_ratio_hi * s_ref)
+                m_f.append(float(np.max(np.abs(r[f"level_{k}"][on]))))
+                s_f.append(float(np.median(tb)))
+                if phase == "cruise" and k == "r2":
+                    p_flight.append(pfa_per_hour * float(np.nansum(r["armed"])) * base.sample_interval_s / 3600.0)
+            maxima[phase] = (np.array(m_f), np.array(s_f))
+            m0, m1 = envelope_law(*maxima[phase])
+            env[phase][0].append(round(m0, 4))
+            env[phase][1].append(round(m1, 4))
+            norm_max.append(maxima[phase][0] / (m0 + m1 * maxima[phase][1]))
+    p1 = float(np.median(p_flight))
+    level_k, q_gumbel = extreme_k(np.concatenate(norm_max), p1, base.level_margin)
+    level_k = round(level_k, 3)
+    lines.append(f"level test (tau {base.level_tau_s:g} s): envelope of the per-flight largest |level| "
+                 f"m(s) = m0 + m1 s (R1, R2, R3): first {base.level_start_s:g} s m0 = {env['start'][0]} m/s, "
+                 f"m1 = {env['start'][1]} s; after m0 = {env['cruise'][0]}, m1 = {env['cruise'][1]}; Gumbel "
+                 f"quantile of the normalised maxima for {p1:.2g} per flight {q_gumbel:.3f}; "
+                 f"level_k = max(that, {base.level_margin:g}) = {level_k}")
     # reset ellipse (48): 1.5 x the 99.9 % quantile of fault-free |level| and |slope|
     ax_r, ax_s = [], []
     for k in ("r1", "r2"):
@@ -779,6 +907,8 @@ def calibrate_streams(streams: list[SignalStream], profile: Any, pfa_per_hour: f
         pre + "weather_ref": round(s_ref, 5), pre + "weather_exponent": kappas,
         pre + "reset_axis_r": ax_r, pre + "reset_axis_slope": ax_s,
         pre + "alarm_joint_level": round(joint_level, 4),
+        pre + "level_k": level_k, pre + "level_scale0": env["cruise"][0], pre + "level_scale1": env["cruise"][1],
+        pre + "level_start_scale0": env["start"][0], pre + "level_start_scale1": env["start"][1],
     }
     return CalibrationResult(values, "\n".join(lines), per_flight)
 
