@@ -28,14 +28,15 @@ def test_manifest_matches_the_folder_and_sizes():
     assert total <= 20_000_000
 
 
-@pytest.mark.parametrize("name", ["vireo_right_stuck_m6_level", "banshee_nominal"])
+@pytest.mark.parametrize("name", ["vireo_right_stuck_m6_level", "banshee_nominal", "banshee_leak"])
 def test_regenerated_bit_for_bit(tmp_path, name):
     log, truth = simulate(name, tmp_path / f"{name}.tlog")
     assert log.read_bytes() == (LOGS / f"{name}.tlog").read_bytes()
     assert truth.read_text() == truth_path(LOGS / f"{name}.tlog").read_text()
 
 
-@pytest.mark.parametrize("name", ["banshee_nominal", "airdata_table2", "vireo_left_stuck_turn"])
+@pytest.mark.parametrize("name", ["banshee_nominal", "banshee_step", "banshee_gradual_clog", "airdata_table2",
+                                  "vireo_left_stuck_turn"])
 def test_replay_log_passes_check(name):
     res = check_log(LOGS / f"{name}.tlog")
     assert res.passed, (res.error, [(f.name, f.detected) for f in res.faults], res.false_alarms)
