@@ -43,10 +43,11 @@ def stream(fp: sim.FlightParams) -> Any:
 
 
 def calibrated(profile: Profile, seeds: list[int], pfa_per_hour: float = 0.01, duration_s: float = 900.0,
-               params: AirspeedParams | None = None) -> tuple[AirspeedParams, str]:
-    """Calibrate on fault-free simulated flights ``seeds``; returns the calibrated params and the report."""
+               params: AirspeedParams | None = None, **kw: Any) -> tuple[AirspeedParams, str]:
+    """Calibrate on fault-free simulated flights ``seeds`` (``kw`` to ``flight``); returns the calibrated
+    params and the report."""
     base = params if params is not None else profile.pipelines["airspeed"]
-    streams = [stream(flight(s, duration_s=duration_s)) for s in seeds]
+    streams = [stream(flight(s, duration_s=duration_s, **kw)) for s in seeds]
     res = calibrate_streams(streams, profile, pfa_per_hour, params=base)
     changes = {k.rsplit(".", 1)[1]: v for k, v in res.values.items()}
     return replace(base, **changes), res.report

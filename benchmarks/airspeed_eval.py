@@ -20,6 +20,7 @@ import argparse
 import math
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -120,8 +121,8 @@ def main() -> None:
 
         changes = {f"pipelines.airspeed.{k}": getattr(P, k) for k in (
             "scale0", "theta_uu0", "ar_r1", "ar_r2", "ar_r3", "weibull_k", "weibull_b", "weather_ref",
-            "weather_exponent", "reset_axis_r", "reset_axis_slope", "alarm_joint_level", "level_k",
-            "level_scale0", "level_scale1", "level_start_scale0", "level_start_scale1")}
+            "weather_exponent", "reset_axis_r", "reset_axis_slope", "alarm_joint_level", "level_k", "scale_guard",
+            "theta_guard", "level_scale0", "level_scale1", "level_start_scale0", "level_start_scale1")}
         set_values(ROOT / "configs" / "banshee.toml", ROOT / "configs" / "banshee.toml", changes,
                    note=f"calibrated on simulated flights {cal_txt} (benchmarks/airspeed_eval.py)")
     out = [f"### Calibration ({cal_txt}, {len(cal_seeds) * 0.25:g} h fault-free)", "", "```", report, "```", ""]
@@ -185,6 +186,34 @@ def main() -> None:
         ok, d, notes = scenario_rate(P, prof, make, n, fault, seed0)
         cases.append(f"| {name} | {ok}/{n} | {fmt_delays(d)} | {'; '.join(notes)} |")
         print(cases[-1], flush=True)
+
+    # the same take-off and propulsion cases on one airframe, calibrated on that airframe's own flights
+    # (what `groundfdi calibrate` on an aircraft's logs does): the fleet spread of +-10 % in the drag
+    # constants is what hides a pre-existing blockage from the thrust model (docs/airspeed.md)
+    own = "one airframe (airframe_spread 0), calibrated on 16 of its own fault-free flights (seeds 100-115)"
+    P_own, _ = calibrated(prof, list(range(CAL_SEED0, CAL_SEED0 + 16)), pfa_per_hour=pfa, params=base,
+                          duration_s=900.0, airframe_spread=0.0)
+
+    def takeoff_own(seed: int):
+        fp, t_f = takeoff(seed)
+        return replace(fp, airframe_spread=0.0), t_f
+
+    def prop_own(seed: int):
+        fp, t_f = prop(seed)
+        return replace(fp, airframe_spread=0.0), t_f
+
+    def fa_own(seed: int):
+        return flight(seed, duration_s=900.0, airframe_spread=0.0), 0.0
+
+    for name, make, fault, n, seed0 in (
+            (f"pitot 20 % blocked from take-off, light; {own}", takeoff_own, "airspeed_sensor", trials, 3200),
+            (f"isolation: 30 % thrust loss; {own}", prop_own, "propulsion", 10, 3500)):
+        ok, d, notes = scenario_rate(P_own, prof, make, n, fault, seed0)
+        cases.append(f"| {name} | {ok}/{n} | {fmt_delays(d)} | {'; '.join(notes)} |")
+        print(cases[-1], flush=True)
+    fa_own_n = sum(1 for k in range(8) if run_flight(P_own, prof, fa_own(1000 + k)[0]).first)
+    cases.append(f"| fault-free, 2 h; {own} | {8 - fa_own_n}/8 quiet | - | - |")
+    print(cases[-1], flush=True)
 
     # reset: icing that melts
     reset_rows = []

@@ -131,6 +131,12 @@ def test_calibrate_fits_and_writes_a_loadable_profile(tmp_path: Path) -> None:
     assert cal.ar_r1 != [0.0]
     assert 0.0 < cal.alarm_joint_level <= 1.0  # operator-alarm level: never looser than each gamma_i
     assert "alarm_joint_level" in report
+    # the level test's envelopes, k and the parameter guards are fitted too
+    assert "level test" in report and "parameter guards" in report
+    assert cal.level_k >= cal.level_margin
+    assert all(a + b > 0 for a, b in zip(cal.level_scale0, cal.level_scale1, strict=True))
+    assert cal.level_scale1 != [3.0, 1.0, 3.0]  # not the schema defaults
+    assert 0.0 < cal.scale_guard < 0.5 and 0.0 < cal.theta_guard < 0.5
 
 
 def test_alarm_rule_any_raises_on_r1_alone(prof) -> None:
@@ -152,3 +158,40 @@ def test_joint_level_scales_the_r1_r2_alarm(prof) -> None:
     assert t_low is not None and 150.0 <= t_low <= 190.0
     assert t_paper is None or t_paper >= t_low
     assert set(o.first) == {"airspeed_sensor"}
+
+
+def test_level_test_catches_a_3_mps_step_in_very_light_turbulence_the_glrt_alone_misses(prof) -> None:
+    """The seeded short version of the detection-limit table (docs/airspeed.md): a +3 m/s step in
+    very light turbulence, seeds of the judging set. With the level test it is raised as a pitot
+    fault within 30 s; the paper's Cauchy GLRT alone (level_test off) does not raise it in 60 s."""
+    base = prof.pipelines["airspeed"]
+    for seed in (2030, 2127):
+        fp = flight(seed, duration_s=360, turbulence="very_light", faults=(sim.Fault("step", 300.0, 3.0),))
+        data = sim.run(fp)
+        o = run_flight(base, prof, fp, data=data)
+        assert set(o.first) == {"airspeed_sensor"}, (seed, o.first)
+        assert 300.0 <= o.first["airspeed_sensor"] <= 330.0, seed
+        assert run_flight(replace(base, level_test=False), prof, fp, data=data).first == {}, seed
+
+
+def test_gps_velocity_bias_is_isolated_as_gps(prof) -> None:
+    """Table II: a +6 m/s GPS ground-speed bias moves R1 (and R3) but not R2: a GPS fault, not the pitot."""
+    for seed in (3401, 3404):
+        fp = flight(seed, duration_s=380, faults=(sim.Fault("gps_step", 300.0, 6.0),))
+        o = run_flight(prof.pipelines["airspeed"], prof, fp)
+        assert set(o.first) == {"gps"}, (seed, o.first)
+        assert 300.0 <= o.first["gps"] <= 330.0, seed
+
+
+def test_a_new_airframe_settles_without_a_false_alarm(prof) -> None:
+    """Held-out seed 1013: an airframe whose drag parameter is far from the calibrated one. The
+    residuals do not freeze the estimators in their first minute, so the drag settles and no
+    propulsion fault is raised (it was, before the start window)."""
+    o = run_flight(prof.pipelines["airspeed"], prof, flight(1013, duration_s=600), record=True)
+    assert o.first == {}
+    s = o.series
+    late = (s["t"] > 300.0) & (s["armed"] > 0)
+    assert np.abs(s["theta_uu"][late] - s["theta_uu"][late].mean()).max() < 0.02  # settled, not drifting
+    # without the start window the same flight raises a propulsion false alarm within the first minute
+    early = run_flight(replace(prof.pipelines["airspeed"], level_start_s=0.0), prof, flight(1013, duration_s=120))
+    assert "propulsion" in early.first

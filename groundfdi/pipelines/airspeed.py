@@ -83,6 +83,8 @@ class AirspeedParams:
     scale_bound: float = param(0.25, doc="a_hat is projected onto scale0 +- this", lo=0.0)
     scale_guard: float = param(0.05, doc="|a_hat - scale0| beyond this counts as R1 evidence (leak guard)",
                                lo=0.0)
+    guard_margin: float = param(1.25, doc="calibrate sets scale_guard and theta_guard to this times the largest "
+                                "fault-free deviation of a_hat and Theta_uu from their calibrated values", lo=1.0)
     # --- thrust observer (36)
     observer_gain: float = param(0.3, doc="observer gain L of (36); checked against the bound (63)",
                                  units="1/s", lo=0.0)
@@ -886,6 +888,14 @@ def calibrate_streams(streams: list[SignalStream], profile: Any, pfa_per_hour: f
                  f"m1 = {env['start'][1]} s; after m0 = {env['cruise'][0]}, m1 = {env['cruise'][1]}; Gumbel "
                  f"quantile of the normalised maxima for {p1:.2g} per flight {q_gumbel:.3f}; "
                  f"level_k = max(that, {base.level_margin:g}) = {level_k}")
+    # parameter guards: how far the adapted a_hat and Theta_uu of fault-free flights (other airframes of the
+    # type, other pitot installations) wander from the calibrated starting values, with a margin
+    dev_a = max(float(np.nanmax(np.abs(runs[i]["a_hat"][runs[i]["armed_r1"] > 0] - scale0))) for i in keep)
+    dev_th = max(float(np.nanmax(np.abs(runs[i]["theta_uu"][armed[i]] - theta0))) for i in keep)
+    scale_guard = round(base.guard_margin * dev_a, 4)
+    theta_guard = round(base.guard_margin * dev_th, 4)
+    lines.append(f"parameter guards: largest fault-free |a_hat - scale0| {dev_a:.4f}, |Theta_uu - theta_uu0| "
+                 f"{dev_th:.4f} -> scale_guard {scale_guard}, theta_guard {theta_guard} ({base.guard_margin:g} x)")
     # reset ellipse (48): 1.5 x the 99.9 % quantile of fault-free |level| and |slope|
     ax_r, ax_s = [], []
     for k in ("r1", "r2"):
@@ -907,6 +917,7 @@ def calibrate_streams(streams: list[SignalStream], profile: Any, pfa_per_hour: f
         pre + "weather_ref": round(s_ref, 5), pre + "weather_exponent": kappas,
         pre + "reset_axis_r": ax_r, pre + "reset_axis_slope": ax_s,
         pre + "alarm_joint_level": round(joint_level, 4),
+        pre + "scale_guard": scale_guard, pre + "theta_guard": theta_guard,
         pre + "level_k": level_k, pre + "level_scale0": env["cruise"][0], pre + "level_scale1": env["cruise"][1],
         pre + "level_start_scale0": env["start"][0], pre + "level_start_scale1": env["start"][1],
     }
