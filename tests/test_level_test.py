@@ -29,7 +29,7 @@ def test_thresholds_scale_with_the_turbulence_index() -> None:
     assert lt.thresholds(-1.0) == pytest.approx([0.3, 0.15])  # a negative index counts as calm
     lt.update(np.array([1.0, 1.0]), 1.0)
     lt.reset()
-    assert not lt.ready and np.all(lt.level == 0.0)
+    assert not lt.ready and lt.level == [0.0, 0.0]
 
 
 def test_envelope_lies_on_or_above_every_flight() -> None:

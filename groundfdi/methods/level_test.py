@@ -22,6 +22,7 @@ the largest calibration flight (the envelope itself, 1).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 from scipy.optimize import nnls
@@ -29,27 +30,34 @@ from scipy.stats import gumbel_r
 
 
 class LevelTest:
-    """Exponentially weighted levels of n residuals and their weather-scaled thresholds."""
+    """Exponentially weighted levels of n residuals and their weather-scaled thresholds
+    (plain floats: it runs at the telemetry rate)."""
 
-    def __init__(self, n: int, tau: float, k: float, scale0: np.ndarray, scale1: np.ndarray) -> None:
+    def __init__(self, n: int, tau: float, k: float, scale0: Sequence[float], scale1: Sequence[float]) -> None:
         self.tau = tau
         self.k = k
-        self.scale0 = np.asarray(scale0, dtype=float)
-        self.scale1 = np.asarray(scale1, dtype=float)
-        self.level = np.zeros(n)
+        self.scale0 = [float(x) for x in scale0]
+        self.scale1 = [float(x) for x in scale1]
+        self.level = [0.0] * n
         self.age = 0.0  # seconds of data in the levels
+        self._dt = -1.0
+        self._w = 0.0
 
     def reset(self) -> None:
-        self.level[:] = 0.0
+        self.level = [0.0] * len(self.level)
         self.age = 0.0
 
     def reset_one(self, i: int) -> None:
         self.level[i] = 0.0
 
-    def update(self, r: np.ndarray, dt: float) -> np.ndarray:
+    def update(self, r: Sequence[float], dt: float) -> list[float]:
         if dt > 0.0:
-            w = 1.0 - math.exp(-dt / self.tau)
-            self.level += w * (r - self.level)
+            if dt != self._dt:  # the weight of one sample interval, cached for the usual fixed rate
+                self._dt, self._w = dt, 1.0 - math.exp(-dt / self.tau)
+            w = self._w
+            lv = self.level
+            for i, x in enumerate(r):
+                lv[i] += w * (x - lv[i])
             self.age += dt
         return self.level
 
@@ -57,9 +65,11 @@ class LevelTest:
     def ready(self) -> bool:
         return self.age >= self.tau
 
-    def thresholds(self, s: float) -> np.ndarray:
+    def thresholds(self, s: float) -> list[float]:
         """k m_i(s) for turbulence index ``s`` (already clipped by the caller)."""
-        return self.k * (self.scale0 + self.scale1 * max(s, 0.0))
+        s = max(s, 0.0)
+        k = self.k
+        return [k * (a + b * s) for a, b in zip(self.scale0, self.scale1, strict=True)]
 
 
 def envelope_law(m_f: np.ndarray, s_f: np.ndarray) -> tuple[float, float]:

@@ -261,9 +261,8 @@ class AirspeedPipeline(Pipeline):
                                        theta_uua=p.theta_uua0, theta_max=p.theta_max,
                                        two_parameter=p.two_parameter)
         self.observer.open_loop_when_frozen = p.freeze_open_loop
-        self.level = LevelTest(3, p.level_tau_s, p.level_k, np.asarray(p.level_scale0), np.asarray(p.level_scale1))
-        self.level_start = LevelTest(3, p.level_tau_s, p.level_k, np.asarray(p.level_start_scale0),
-                                     np.asarray(p.level_start_scale1))
+        self.level = LevelTest(3, p.level_tau_s, p.level_k, p.level_scale0, p.level_scale1)
+        self.level_start = LevelTest(3, p.level_tau_s, p.level_k, p.level_start_scale0, p.level_start_scale1)
         self._t_arm = [math.inf, math.inf]  # when R2 (flight + arm delay) and R1 (wind known) were armed
         order = max(len(p.ar_r1), len(p.ar_r2), len(p.ar_r3))
         phi = np.zeros((3, order))
@@ -447,7 +446,7 @@ class AirspeedPipeline(Pipeline):
         arm1 = armed and self._wind_ok
         g1, g2, g3 = float(g[0]), float(g[1]), float(g[2])
         # level test: |l_i| / h_i(s), 0 while it is off or not yet filled
-        lv = self.level.update(np.array((r1, r2, r3)), dt)
+        lv = self.level.update((r1, r2, r3), dt)
         s_clip = min(max(turb, p.weather_ratio_lo * p.weather_ref), p.weather_ratio_hi * p.weather_ref)
         hl = self.level.thresholds(s_clip)
         t_arm = self._t_arm
@@ -458,8 +457,11 @@ class AirspeedPipeline(Pipeline):
         start1, start2 = t - t_arm[1] < p.level_start_s, t - t_arm[0] < p.level_start_s
         if start1 or start2:
             hs = self.level_start.thresholds(s_clip)
-            hl = np.array((hs[0] if start1 else hl[0], hs[1] if start2 else hl[1], hs[2] if start1 else hl[2]))
-        z1, z2, z3 = (np.abs(lv) / hl).tolist() if p.level_test and self.level.ready else (0.0, 0.0, 0.0)
+            hl = [hs[0] if start1 else hl[0], hs[1] if start2 else hl[1], hs[2] if start1 else hl[2]]
+        if p.level_test and self.level.ready:
+            z1, z2, z3 = abs(lv[0]) / hl[0], abs(lv[1]) / hl[1], abs(lv[2]) / hl[2]
+        else:
+            z1 = z2 = z3 = 0.0
         scale_dev = arm1 and abs(self.ekf.x[2] - p.scale0) > p.scale_guard
         theta_dev = armed and abs(self.observer.theta_uu - p.theta_uu0) > p.theta_guard
         d = (arm1 and (g1 > gam[0] or z1 > 1.0 or scale_dev), armed and (g2 > gam[1] or z2 > 1.0 or theta_dev),
@@ -484,7 +486,7 @@ class AirspeedPipeline(Pipeline):
             quiet1 = g1 < ff * gam[0] and z1 < lf
             # R2 quiet for a GPS diagnosis: below its freeze level and nearer 0 than the share of R1's level a
             # pitot fault would give it (otherwise a pitot fault in rough air would be called a GPS fault)
-            quiet2 = g2 < ff * gam[1] and z2 < lf and abs(float(lv[1])) < 0.5 * r2_share * abs(float(lv[0]))
+            quiet2 = g2 < ff * gam[1] and z2 < lf and abs(lv[1]) < 0.5 * r2_share * abs(lv[0])
             diag = self._isolate(d, (quiet1, quiet2), t, dj)
             if diag is not None:
                 self.diagnosis, self._diag_since, self._normal_since = diag, t, None
@@ -545,8 +547,8 @@ class AirspeedPipeline(Pipeline):
         s["armed"] = 1.0 if armed else 0.0
         s["armed_r1"] = 1.0 if arm1 else 0.0
         s["level_start"] = (1.0 if start1 else 0.0) + (2.0 if start2 else 0.0)
-        s["level_r1"], s["level_r2"], s["level_r3"] = float(lv[0]), float(lv[1]), float(lv[2])
-        s["h_r1"], s["h_r2"], s["h_r3"] = float(hl[0]), float(hl[1]), float(hl[2])
+        s["level_r1"], s["level_r2"], s["level_r3"] = lv
+        s["h_r1"], s["h_r2"], s["h_r3"] = hl
         return self._verdicts(t)
 
     def _isolate(self, d: tuple[bool, bool, bool], quiet: tuple[bool, bool], t: float,
