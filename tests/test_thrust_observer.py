@@ -149,3 +149,11 @@ def test_frozen_closed_loop_observer_passes_lambda_over_l_plus_lambda_of_a_bias(
     for _ in range(5000):
         r2o = obs2.step(u_true + b, n, pitch, RHO, 0.04)
     assert r2o == pytest.approx(b, abs=1e-3)
+
+
+def test_specific_force_is_the_model_acceleration_without_gravity() -> None:
+    """R5's model side: what a body-x accelerometer reads is du/dt + g sin(theta) of (36)."""
+    obs = ThrustObserver(MODEL, gain=0.3, adaptation_gain=0.0, theta_uu=0.0)
+    for u, n, pitch, th in ((35.0, 60.0, 0.02, -0.01), (48.0, 90.0, -0.05, 0.03)):
+        expect = _du(u, n, pitch, th) + G * math.sin(pitch)
+        assert obs.specific_force(u, n, RHO, th) == pytest.approx(expect, rel=1e-12)

@@ -145,6 +145,15 @@ class ThrustObserver:
         k = self.adaptation_gain
         return du, k * f1 * e, (k * f2 * e if self.two_parameter else 0.0)
 
+    def specific_force(self, u: float, n: float, rho: float, theta_uu: float, theta_uua: float = 0.0,
+                       alpha: float = 0.0) -> float:
+        """(F_T + F_Ax)/m of (3), (28) with the given parameters: the body-x specific force the model
+        expects at airspeed u [m/s^2] (what an accelerometer along body x measures; no gravity in it)."""
+        md = self.model
+        f1 = rho * md.wing_area * u * u / (2.0 * md.mass)
+        th2 = theta_uua * alpha if self.two_parameter else 0.0
+        return md.thrust(n, u, rho) / md.mass + f1 * (theta_uu + th2)
+
     def damping(self, n: float, rho: float) -> float:
         """lambda = -d(du_hat/dt)/du_hat of the model at u_hat (without the gain term) [1/s]."""
         md = self.model

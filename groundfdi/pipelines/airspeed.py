@@ -136,17 +136,24 @@ class AirspeedParams:
                            lo=0.1)
     level_margin: float = param(1.25, doc="calibrate: level_k is at least this (x the envelope of the largest "
                                 "calibration levels)", lo=1.0)
-    level_scale0: list[float] = param([1.0, 0.5, 1.0], doc="fault-free scale of the R1, R2, R3 levels: the "
+    imu_residual: bool = param(True, doc="R5 = body-x specific force (IMU ax) minus the thrust model's at the pitot "
+                               "airspeed: a level-tested residual that gusts hardly reach; it stands beside R2 "
+                               "(pitot alarm R1 + R2 or R5, propulsion R2 or R5 with R1 quiet)")
+    imu_offset_tau_s: float = param(120.0, doc="R5 is taken about its own running mean over this time (the "
+                                    "accelerometer bias and the airframe's drag offset), updated only while the "
+                                    "estimators adapt (a cumulative mean until this much flight)", units="s", lo=1.0)
+    imu_max_age_s: float = param(0.5, doc="ax older than this: R5 is not updated", units="s", lo=0.01)
+    level_scale0: list[float] = param([1.0, 0.5, 1.0, 0.2], doc="fault-free scale of the R1, R2, R3, R5 levels: the "
                                       "envelope of the per-flight largest |level| in calm air (calibrated)",
                                       units="m/s")
-    level_scale1: list[float] = param([3.0, 1.0, 3.0], doc="growth of that envelope with the turbulence index "
+    level_scale1: list[float] = param([3.0, 1.0, 3.0, 0.2], doc="growth of that envelope with the turbulence index "
                                       "(calibrated)", units="s")
     level_start_s: float = param(60.0, doc="the first this-many seconds after a residual is armed (the "
                                  "observer's parameters and the wind still settling) use the start envelope",
                                  units="s", lo=0.0)
-    level_start_scale0: list[float] = param([2.0, 1.0, 2.0], doc="as level_scale0 over the start window "
+    level_start_scale0: list[float] = param([2.0, 1.0, 2.0, 0.3], doc="as level_scale0 over the start window "
                                             "(calibrated)", units="m/s")
-    level_start_scale1: list[float] = param([3.0, 1.0, 3.0], doc="as level_scale1 over the start window "
+    level_start_scale1: list[float] = param([3.0, 1.0, 3.0, 0.3], doc="as level_scale1 over the start window "
                                             "(calibrated)", units="s")
     level_freeze_fraction: float = param(0.6, doc="freeze both estimators when a level passes this fraction of "
                                          "its threshold (as freeze_fraction for the GLRT)", lo=0.0, hi=1.0)
@@ -196,11 +203,14 @@ class AirspeedParams:
     alarm_clear_s: float = param(2.0, doc="alarm manager clear hysteresis", units="s", lo=0.0)
 
     def validate(self) -> None:
-        for name in ("weibull_k", "weibull_b", "weather_exponent", "level_scale0", "level_scale1",
-                     "level_start_scale0", "level_start_scale1"):
+        for name in ("weibull_k", "weibull_b", "weather_exponent"):
             v = getattr(self, name)
             if len(v) != 3:
                 raise ValueError(f"{name} to have 3 values (R1, R2, R3), got {len(v)}")
+        for name in ("level_scale0", "level_scale1", "level_start_scale0", "level_start_scale1"):
+            v = getattr(self, name)
+            if len(v) != 4:
+                raise ValueError(f"{name} to have 4 values (R1, R2, R3, R5), got {len(v)}")
         for a, b, name in ((self.level_scale0, self.level_scale1, ""), (self.level_start_scale0,
                                                                      self.level_start_scale1, "start_")):
             if min(a) < 0 or min(b) < 0 or min(x + y for x, y in zip(a, b, strict=True)) <= 0:
@@ -261,8 +271,8 @@ class AirspeedPipeline(Pipeline):
                                        theta_uua=p.theta_uua0, theta_max=p.theta_max,
                                        two_parameter=p.two_parameter)
         self.observer.open_loop_when_frozen = p.freeze_open_loop
-        self.level = LevelTest(3, p.level_tau_s, p.level_k, p.level_scale0, p.level_scale1)
-        self.level_start = LevelTest(3, p.level_tau_s, p.level_k, p.level_start_scale0, p.level_start_scale1)
+        self.level = LevelTest(4, p.level_tau_s, p.level_k, p.level_scale0, p.level_scale1)
+        self.level_start = LevelTest(4, p.level_tau_s, p.level_k, p.level_start_scale0, p.level_start_scale1)
         self._t_arm = [math.inf, math.inf]  # when R2 (flight + arm delay) and R1 (wind known) were armed
         order = max(len(p.ar_r1), len(p.ar_r2), len(p.ar_r3))
         phi = np.zeros((3, order))
@@ -296,6 +306,9 @@ class AirspeedPipeline(Pipeline):
         self._diag_since = 0.0
         self._fired: tuple[str, ...] = ()
         self._level_only = (False, False)
+        self._imu_seen = False
+        self._r5_offset = 0.0  # running mean of R5 (accelerometer bias, the airframe's drag offset)
+        self._r5_age = 0.0
         self._raw = np.zeros((2, p.window * p.block))  # raw R1, R2 for the estimate
         self._acc = [0.0, 0.0, 0.0]  # block sums of R1, R2, R3
         self._acc_n = 0
@@ -304,7 +317,8 @@ class AirspeedPipeline(Pipeline):
         self.series = {k: math.nan for k in (
             "r1", "r2", "r3", "glrt_r1", "glrt_r2", "glrt_r3", "gamma_r1", "gamma_r2", "gamma_r3",
             "a_hat", "v_w", "psi_w", "u_hat", "theta_uu", "adapting", "turbulence", "armed", "r4_r1", "r4_r2",
-            "level_r1", "level_r2", "level_r3", "h_r1", "h_r2", "h_r3", "armed_r1", "level_start")}
+            "level_r1", "level_r2", "level_r3", "h_r1", "h_r2", "h_r3", "armed_r1", "level_start", "r5",
+            "level_r5", "h_r5")}
 
     @property
     def required(self) -> tuple[str, ...]:
@@ -445,8 +459,20 @@ class AirspeedPipeline(Pipeline):
         armed = self.glrt.ready and t - self._flying_since >= p.arm_delay_s
         arm1 = armed and self._wind_ok
         g1, g2, g3 = float(g[0]), float(g[1]), float(g[2])
+        # R5: measured body-x specific force minus the thrust model's at the pitot airspeed
+        lv = self.level.level
+        r5 = lv[3]  # unchanged level while there is no fresh ax
+        imu = p.imu_residual and "ax" in val and t - tr["ax"] <= p.imu_max_age_s
+        if imu:
+            # with the calibrated drag parameters, not the adapting ones: those follow the pitot (gusts,
+            # and a fault until the freeze); the airframe's own offset is in the running mean below
+            r5 = val["ax"] - self.observer.specific_force(v_pitot, n, rho, p.theta_uu0, p.theta_uua0, alpha)
+            if not self.ekf.frozen and dt > 0.0:
+                self._r5_age += dt
+                self._r5_offset += (r5 - self._r5_offset) * dt / min(self._r5_age, p.imu_offset_tau_s)
+            r5 -= self._r5_offset
         # level test: |l_i| / h_i(s), 0 while it is off or not yet filled
-        lv = self.level.update((r1, r2, r3), dt)
+        lv = self.level.update((r1, r2, r3, r5), dt)
         s_clip = min(max(turb, p.weather_ratio_lo * p.weather_ref), p.weather_ratio_hi * p.weather_ref)
         hl = self.level.thresholds(s_clip)
         t_arm = self._t_arm
@@ -457,26 +483,31 @@ class AirspeedPipeline(Pipeline):
         start1, start2 = t - t_arm[1] < p.level_start_s, t - t_arm[0] < p.level_start_s
         if start1 or start2:
             hs = self.level_start.thresholds(s_clip)
-            hl = [hs[0] if start1 else hl[0], hs[1] if start2 else hl[1], hs[2] if start1 else hl[2]]
+            hl = [hs[0] if start1 else hl[0], hs[1] if start2 else hl[1], hs[2] if start1 else hl[2],
+                  hs[3] if start2 else hl[3]]
         if p.level_test and self.level.ready:
             z1, z2, z3 = abs(lv[0]) / hl[0], abs(lv[1]) / hl[1], abs(lv[2]) / hl[2]
+            z5 = abs(lv[3]) / hl[3] if p.imu_residual and self._imu_seen else 0.0
         else:
-            z1 = z2 = z3 = 0.0
+            z1 = z2 = z3 = z5 = 0.0
+        self._imu_seen = self._imu_seen or imu
         scale_dev = arm1 and abs(self.ekf.x[2] - p.scale0) > p.scale_guard
         theta_dev = armed and abs(self.observer.theta_uu - p.theta_uu0) > p.theta_guard
-        d = (arm1 and (g1 > gam[0] or z1 > 1.0 or scale_dev), armed and (g2 > gam[1] or z2 > 1.0 or theta_dev),
-             arm1 and (g3 > gam[2] or z3 > 1.0))
-        self._level_only = (arm1 and z1 > 1.0, arm1 and z2 > 1.0)
+        # R2's decision includes R5's: both compare the pitot with the thrust model (R5 through the measured
+        # specific force, which gusts hardly reach)
+        d = (arm1 and (g1 > gam[0] or z1 > 1.0 or scale_dev),
+             armed and (g2 > gam[1] or z2 > 1.0 or z5 > 1.0 or theta_dev), arm1 and (g3 > gam[2] or z3 > 1.0))
+        self._level_only = (arm1 and z1 > 1.0, armed and (z2 > 1.0 or z5 > 1.0))
         jl = p.alarm_joint_level
         dj = d if jl >= 1.0 else (arm1 and (g1 > jl * gam[0] or z1 > 1.0 or scale_dev),
-                                  armed and (g2 > jl * gam[1] or z2 > 1.0 or theta_dev), d[2])
+                                  armed and (g2 > jl * gam[1] or z2 > 1.0 or z5 > 1.0 or theta_dev), d[2])
         ff = p.freeze_fraction
         lf = p.level_freeze_fraction
         # in their start window the residuals decide but do not freeze: the wind and the drag parameter of
         # a new airframe must be allowed to settle (a freeze there held them at their first guesses, and
         # the airframe's own drag then looked like a fault for the rest of the flight)
         half = (arm1 and not start1 and (g1 > ff * gam[0] or g3 > ff * gam[2] or z1 > lf or z3 > lf or scale_dev)) or (
-            armed and not start2 and (g2 > ff * gam[1] or z2 > lf or theta_dev))
+            armed and not start2 and (g2 > ff * gam[1] or z2 > lf or z5 > lf or theta_dev))
         # R2's share of a pitot bias with the gain term on: lambda / (L + lambda) (thrust_observer module doc)
         lam = min(max(self.observer.damping(n, rho), 0.01), 1.0)
         r2_share = lam / (p.observer_gain + lam) if not (self.observer.frozen and p.freeze_open_loop) else 1.0
@@ -486,12 +517,12 @@ class AirspeedPipeline(Pipeline):
             quiet1 = g1 < ff * gam[0] and z1 < lf
             # R2 quiet for a GPS diagnosis: below its freeze level and nearer 0 than the share of R1's level a
             # pitot fault would give it (otherwise a pitot fault in rough air would be called a GPS fault)
-            quiet2 = g2 < ff * gam[1] and z2 < lf and abs(lv[1]) < 0.5 * r2_share * abs(lv[0])
+            quiet2 = g2 < ff * gam[1] and z2 < lf and abs(lv[1]) < 0.5 * r2_share * abs(lv[0]) and z5 < lf
             diag = self._isolate(d, (quiet1, quiet2), t, dj)
             if diag is not None:
                 self.diagnosis, self._diag_since, self._normal_since = diag, t, None
                 fired = dj if diag == "airspeed_sensor" else d
-                self._fired = tuple(f"R{i + 1}" for i in range(3) if fired[i])
+                self._fired = tuple(f"R{i + 1}" for i in range(3) if fired[i]) + (("R5",) if z5 > 1.0 else ())
                 self._freeze(True, t)
         if self.diagnosis is not None:
             self.reset_test.push(t, np.array((r1, r2)))
@@ -516,7 +547,7 @@ class AirspeedPipeline(Pipeline):
             elif frozen:
                 uf = p.unfreeze_fraction
                 low = (not (scale_dev or theta_dev) and g1 < uf * gam[0] and g2 < uf * gam[1] and g3 < uf * gam[2]
-                       and max(z1, z2, z3) < uf)
+                       and max(z1, z2, z3, z5) < uf)
                 if not low:
                     self._low_since = None
                 elif self._low_since is None:
@@ -547,8 +578,9 @@ class AirspeedPipeline(Pipeline):
         s["armed"] = 1.0 if armed else 0.0
         s["armed_r1"] = 1.0 if arm1 else 0.0
         s["level_start"] = (1.0 if start1 else 0.0) + (2.0 if start2 else 0.0)
-        s["level_r1"], s["level_r2"], s["level_r3"] = lv
-        s["h_r1"], s["h_r2"], s["h_r3"] = hl
+        s["level_r1"], s["level_r2"], s["level_r3"], s["level_r5"] = lv
+        s["h_r1"], s["h_r2"], s["h_r3"], s["h_r5"] = hl
+        s["r5"] = r5 if imu else math.nan
         return self._verdicts(t)
 
     def _isolate(self, d: tuple[bool, bool, bool], quiet: tuple[bool, bool], t: float,
@@ -692,7 +724,7 @@ def open_loop_params(p: AirspeedParams) -> AirspeedParams:
 
 _CAL_SERIES = ("r1", "r2", "r3", "glrt_r1", "glrt_r2", "glrt_r3", "a_hat", "theta_uu", "turbulence", "armed",
                "level_r1", "level_r2", "level_r3", "armed_r1",
-               "level_start")
+               "level_start", "level_r5")
 
 
 def _rolling_line(t: np.ndarray, r: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -861,14 +893,14 @@ def calibrate_streams(streams: list[SignalStream], profile: Any, pfa_per_hour: f
     env: dict[str, list[list[float]]] = {"cruise": [[], []], "start": [[], []]}
     norm_max: list[np.ndarray] = []
     p_flight = []
-    for k in RESIDUALS:
+    for k in (*RESIDUALS, "r5"):
         maxima = {}
         for phase in ("cruise", "start"):
             m_f, s_f = [], []
             for i in keep:
                 r = runs[i]
-                on = (r["armed_r1"] if k != "r2" else r["armed"]) > 0
-                st = r["level_start"] >= 2 if k == "r2" else np.mod(r["level_start"], 2) >= 1
+                on = (r["armed"] if k in ("r2", "r5") else r["armed_r1"]) > 0
+                st = r["level_start"] >= 2 if k in ("r2", "r5") else np.mod(r["level_start"], 2) >= 1
                 on = on & (st if phase == "start" else ~st)
                 if on.sum() == 0:
                     continue
@@ -886,7 +918,7 @@ def calibrate_streams(streams: list[SignalStream], profile: Any, pfa_per_hour: f
     level_k, q_gumbel = extreme_k(np.concatenate(norm_max), p1, base.level_margin)
     level_k = round(level_k, 3)
     lines.append(f"level test (tau {base.level_tau_s:g} s): envelope of the per-flight largest |level| "
-                 f"m(s) = m0 + m1 s (R1, R2, R3): first {base.level_start_s:g} s m0 = {env['start'][0]} m/s, "
+                 f"m(s) = m0 + m1 s (R1, R2, R3, R5): first {base.level_start_s:g} s m0 = {env['start'][0]} m/s, "
                  f"m1 = {env['start'][1]} s; after m0 = {env['cruise'][0]}, m1 = {env['cruise'][1]}; Gumbel "
                  f"quantile of the normalised maxima for {p1:.2g} per flight {q_gumbel:.3f}; "
                  f"level_k = max(that, {base.level_margin:g}) = {level_k}")
