@@ -195,3 +195,31 @@ def test_a_new_airframe_settles_without_a_false_alarm(prof) -> None:
     # without the start window the same flight raises a propulsion false alarm within the first minute
     early = run_flight(replace(prof.pipelines["airspeed"], level_start_s=0.0), prof, flight(1013, duration_s=120))
     assert "propulsion" in early.first
+
+
+def test_r5_tells_a_leaking_pitot_from_a_gps_fault(prof) -> None:
+    """Seeded short version of the leak row (docs/airspeed.md): a reading low by a factor growing to
+    20 % over 180 s, light turbulence. R2 keeps only ~10 % of the error in closed loop and the drag
+    adaptation learns part of a slow leak, so without R5 the signature looks like GPS (R1 alone);
+    the accelerometer residual R5 confirms the pitot."""
+    base = prof.pipelines["airspeed"]
+    for seed in (3102, 3105):
+        fp = flight(seed, duration_s=450, turbulence="light", faults=(sim.Fault("leak", 150.0, 0.2, rise_s=180.0),))
+        data = sim.run(fp)
+        o = run_flight(base, prof, fp, data=data)
+        assert set(o.first) == {"airspeed_sensor"}, (seed, o.first)
+        assert 150.0 < o.first["airspeed_sensor"] < 150.0 + 180.0, seed
+        assert "gps" in run_flight(replace(base, imu_residual=False), prof, fp, data=data).first, seed
+
+
+def test_without_an_imu_r5_is_off_and_the_paper_rules_remain(prof) -> None:
+    fp = flight(4250, duration_s=300, turbulence="none", faults=(sim.Fault("step", 200.0, 6.0),))
+    sig = sim.run(fp).signals()
+    for k in ("ax", "ay", "az"):
+        sig.pop(k, None)
+    pipe = AirspeedPipeline(prof.pipelines["airspeed"], prof)
+    seen = []
+    s = run_stream(pipe, signal_stream(sig), ("r5", "level_r5"),
+                   on_verdicts=lambda t, vs: seen.extend(v.fault for v in vs if v.active))
+    assert np.all(np.isnan(s["r5"])) and np.all(np.nan_to_num(s["level_r5"]) == 0.0)
+    assert set(seen) == {"airspeed_sensor"}

@@ -9,13 +9,19 @@ Three airspeed estimates vote (Table II):
 
 Each residual is pre-whitened and tested by a sliding-window Cauchy GLRT (39)-(42)
 against a threshold from Weibull fits (43)-(44), optionally scaled online with a
-turbulence index (the weather-following threshold). When any GLRT passes
+turbulence index (the weather-following threshold). Beside the GLRT (not in the paper,
+docs/airspeed.md): a level test on the EMA of each residual against the envelope of
+fault-free levels (``methods/level_test.py``), and a fifth residual
+
+    R5 = ax - (F_T + F_Ax)/m at the pitot airspeed    IMU body-x specific force vs thrust model
+
+that gusts hardly reach; it decides beside R2. When any GLRT passes
 ``freeze_fraction`` (gamma/2 in the paper) both estimators freeze (Section VIII), so
 R3 stays independent of the pitot. Isolation by Table II's signatures:
 
-    pitot      R1 + R2   -> fault "airspeed_sensor"   (the operator alarm; rule configurable)
-    GPS        R1 + R3   -> fault "gps"
-    propulsion R2 + R3   -> fault "propulsion"
+    pitot      R1 + R2 (or R5)   -> fault "airspeed_sensor"   (the operator alarm; rule configurable)
+    GPS        R1 + R3           -> fault "gps"                (R2 and R5 quiet)
+    propulsion R2 (or R5) + R3   -> fault "propulsion"         (R1 quiet)
 
 A diagnosed fault stays active until the reset-to-normal test (47)-(48) and H0 on
 all GLRTs hold together for ``reset_hold_s``. Guards on the adaptive parameters
