@@ -313,6 +313,10 @@ class AirspeedPipeline(Pipeline):
         self._fired: tuple[str, ...] = ()
         self._level_only = (False, False)
         self._imu_seen = False
+        self._turb_cached = math.nan
+        self._gam: tuple[float, float, float] = (math.inf, math.inf, math.inf)
+        self._hl: list[float] = [math.inf] * 4
+        self._hs: list[float] = [math.inf] * 4
         self._r5_offset = 0.0  # running mean of R5 (accelerometer bias, the airframe's drag offset)
         self._r5_age = 0.0
         self._raw = np.zeros((2, p.window * p.block))  # raw R1, R2 for the estimate
@@ -456,7 +460,13 @@ class AirspeedPipeline(Pipeline):
             self.turbulence.update(az_gust, tr["az"] - self._t_az if self._t_az > -math.inf else 0.0)
             self._t_az = tr["az"]
         turb = self.turbulence.value
-        gam = (self.gammas[0](turb), self.gammas[1](turb), self.gammas[2](turb))
+        if turb != self._turb_cached:  # the index moves at the IMU rate: thresholds only then
+            self._turb_cached = turb
+            self._gam = (self.gammas[0](turb), self.gammas[1](turb), self.gammas[2](turb))
+            s_clip = min(max(turb, p.weather_ratio_lo * p.weather_ref), p.weather_ratio_hi * p.weather_ref)
+            self._hl = self.level.thresholds(s_clip)
+            self._hs = self.level_start.thresholds(s_clip)
+        gam = self._gam
         self._raw[0, self._raw_pos] = r1
         self._raw[1, self._raw_pos] = r2
         self._raw_pos = (self._raw_pos + 1) % self._raw.shape[1]
@@ -479,8 +489,7 @@ class AirspeedPipeline(Pipeline):
             r5 -= self._r5_offset
         # level test: |l_i| / h_i(s), 0 while it is off or not yet filled
         lv = self.level.update((r1, r2, r3, r5), dt)
-        s_clip = min(max(turb, p.weather_ratio_lo * p.weather_ref), p.weather_ratio_hi * p.weather_ref)
-        hl = self.level.thresholds(s_clip)
+        hl = self._hl
         t_arm = self._t_arm
         if armed and t_arm[0] == math.inf:
             t_arm[0] = t
@@ -488,7 +497,7 @@ class AirspeedPipeline(Pipeline):
             t_arm[1] = t
         start1, start2 = t - t_arm[1] < p.level_start_s, t - t_arm[0] < p.level_start_s
         if start1 or start2:
-            hs = self.level_start.thresholds(s_clip)
+            hs = self._hs
             hl = [hs[0] if start1 else hl[0], hs[1] if start2 else hl[1], hs[2] if start1 else hl[2],
                   hs[3] if start2 else hl[3]]
         if p.level_test and self.level.ready:
@@ -623,8 +632,12 @@ class AirspeedPipeline(Pipeline):
         idx = (self._raw_pos - 1 - np.arange(n)) % raw.size
         return float(np.median(raw[idx]))
 
+    _QUIET = (("airspeed_sensor", "airspeed"), ("gps", "gps"), ("propulsion", "propulsion"))
+
     def _verdicts(self, t: float) -> list[Verdict]:
         diag = self.diagnosis
+        if diag is None:
+            return [Verdict(f, sn, False) for f, sn in self._QUIET]
         out = []
         for fault, sensor in (("airspeed_sensor", "airspeed"), ("gps", "gps"), ("propulsion", "propulsion")):
             if diag != fault:
