@@ -117,12 +117,10 @@ def main() -> None:
     cal_txt = f"seeds {cal_seeds[0]}-{cal_seeds[-1]}"
     P, report = calibrated(prof, cal_seeds, pfa_per_hour=pfa, params=base, duration_s=900.0)
     if a.write_profile:
+        from groundfdi.pipelines.airspeed import CALIBRATED_KEYS
         from groundfdi.profile.edit import set_values
 
-        changes = {f"pipelines.airspeed.{k}": getattr(P, k) for k in (
-            "scale0", "theta_uu0", "ar_r1", "ar_r2", "ar_r3", "weibull_k", "weibull_b", "weather_ref",
-            "weather_exponent", "reset_axis_r", "reset_axis_slope", "alarm_joint_level", "level_k", "scale_guard",
-            "theta_guard", "level_scale0", "level_scale1", "level_start_scale0", "level_start_scale1")}
+        changes = {f"pipelines.airspeed.{k}": getattr(P, k) for k in CALIBRATED_KEYS}
         set_values(ROOT / "configs" / "banshee.toml", ROOT / "configs" / "banshee.toml", changes,
                    note=f"calibrated on simulated flights {cal_txt} (benchmarks/airspeed_eval.py)")
     out = [f"### Calibration ({cal_txt}, {len(cal_seeds) * 0.25:g} h fault-free)", "", "```", report, "```", ""]

@@ -26,6 +26,8 @@ _SPECS = [
     SignalSpec("airspeed", "m/s", 0.0, 150.0, "measured airspeed (pitot), as the profile says IAS or TAS"),
     SignalSpec("groundspeed", "m/s", 0.0, 150.0, "GPS horizontal ground speed"),
     SignalSpec("course", "rad", -math.pi, 2 * math.pi, "GPS course over ground, towards, from north"),
+    SignalSpec("lat", "deg", -90.0, 90.0, "GPS latitude, from the same source as groundspeed/course"),
+    SignalSpec("lon", "deg", -180.0, 180.0, "GPS longitude, from the same source as groundspeed/course"),
     SignalSpec("vn", "m/s", -150.0, 150.0, "north ground velocity"),
     SignalSpec("ve", "m/s", -150.0, 150.0, "east ground velocity"),
     SignalSpec("vd", "m/s", -100.0, 100.0, "down ground velocity"),

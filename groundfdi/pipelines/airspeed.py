@@ -47,6 +47,7 @@ from ..atmosphere import G0 as G
 from ..atmosphere import RHO0, isa_density
 from ..events import Verdict
 from ..methods.glrt import PreWhitener, SlidingCauchyGLRT
+from ..methods.gps_consistency import GpsConsistency
 from ..methods.level_test import LevelTest
 from ..methods.reset_test import ResetTest
 from ..methods.thrust_observer import ThrustModel, ThrustObserver, gain_lower_bound
@@ -145,6 +146,13 @@ class AirspeedParams:
     imu_residual: bool = param(True, doc="R5 = body-x specific force (IMU ax) minus the thrust model's at the pitot "
                                "airspeed: a level-tested residual that gusts hardly reach; it stands beside R2 "
                                "(pitot alarm R1 + R2 or R5, propulsion R2 or R5 with R1 quiet)")
+    gps_check: bool = param(True, doc="check GPS velocity against GPS position (lat/lon of the same source) over "
+                            "gps_check_window_s; a velocity inconsistent with the position is the GPS "
+                            "signature, a consistent one rules GPS out (methods/gps_consistency.py)")
+    gps_check_window_s: float = param(10.0, doc="window of the GPS consistency check", units="s", lo=1.0)
+    gps_check_threshold: float = param(1.5, doc="GPS velocity inconsistent beyond this (calibrate: 1.5 x the "
+                                       "largest fault-free value, at least 0.5); below half of it GPS is "
+                                       "consistent", units="m/s", lo=0.05)
     imu_offset_tau_s: float = param(120.0, doc="R5 is taken about its own running mean over this time (the "
                                     "accelerometer bias and the airframe's drag offset), updated only while the "
                                     "estimators adapt (a cumulative mean until this much flight)", units="s", lo=1.0)
@@ -312,7 +320,11 @@ class AirspeedPipeline(Pipeline):
         self._diag_since = 0.0
         self._fired: tuple[str, ...] = ()
         self._level_only = (False, False)
+        self._r1_tested = False
         self._imu_seen = False
+        self.gps_consistency = GpsConsistency(p.gps_check_window_s)
+        self._t_fix = -math.inf
+        self._gps_state = 0  # -1 inconsistent, +1 consistent, 0 unknown
         self._turb_cached = math.nan
         self._gam: tuple[float, float, float] = (math.inf, math.inf, math.inf)
         self._hl: list[float] = [math.inf] * 4
@@ -328,7 +340,7 @@ class AirspeedPipeline(Pipeline):
             "r1", "r2", "r3", "glrt_r1", "glrt_r2", "glrt_r3", "gamma_r1", "gamma_r2", "gamma_r3",
             "a_hat", "v_w", "psi_w", "u_hat", "theta_uu", "adapting", "turbulence", "armed", "r4_r1", "r4_r2",
             "level_r1", "level_r2", "level_r3", "h_r1", "h_r2", "h_r3", "armed_r1", "level_start", "r5",
-            "level_r5", "h_r5")}
+            "level_r5", "h_r5", "gps_incons")}
 
     @property
     def required(self) -> tuple[str, ...]:
@@ -354,6 +366,7 @@ class AirspeedPipeline(Pipeline):
         self.whitener.reset()
         self.glrt.reset()
         self.level.reset()
+        self.gps_consistency.reset()
         self.reset_test.reset()
         self._raw_pos = 0
         self._acc = [0.0, 0.0, 0.0]
@@ -475,6 +488,18 @@ class AirspeedPipeline(Pipeline):
         armed = self.glrt.ready and t - self._flying_since >= p.arm_delay_s
         arm1 = armed and self._wind_ok
         g1, g2, g3 = float(g[0]), float(g[1]), float(g[2])
+        # GPS velocity against GPS position (same source, same fix)
+        gps_state = 0
+        if p.gps_check and "lat" in val:
+            t_fix = tr["lat"]
+            if t_fix > self._t_fix and "lon" in val:
+                self._t_fix = t_fix
+                self.gps_consistency.update(t_fix, val["lat"], val["lon"], vg, psig)
+            e_gps = self.gps_consistency.value
+            if t - self._t_fix <= p.gps_max_age_s and e_gps == e_gps:
+                gps_state = -1 if e_gps > p.gps_check_threshold else (1 if e_gps < 0.5 * p.gps_check_threshold else 0)
+            s["gps_incons"] = e_gps
+        self._gps_state = gps_state
         # R5: measured body-x specific force minus the thrust model's at the pitot airspeed
         lv = self.level.level
         r5 = lv[3]  # unchanged level while there is no fresh ax
@@ -513,6 +538,7 @@ class AirspeedPipeline(Pipeline):
         d = (arm1 and (g1 > gam[0] or z1 > 1.0 or scale_dev),
              armed and (g2 > gam[1] or z2 > 1.0 or z5 > 1.0 or theta_dev), arm1 and (g3 > gam[2] or z3 > 1.0))
         self._level_only = (arm1 and z1 > 1.0, armed and (z2 > 1.0 or z5 > 1.0))
+        self._r1_tested = arm1 and (g1 > gam[0] or z1 > 1.0)  # R1's own tests, without the scale guard
         jl = p.alarm_joint_level
         dj = d if jl >= 1.0 else (arm1 and (g1 > jl * gam[0] or z1 > 1.0 or scale_dev),
                                   armed and (g2 > jl * gam[1] or z2 > 1.0 or z5 > 1.0 or theta_dev), d[2])
@@ -538,6 +564,8 @@ class AirspeedPipeline(Pipeline):
                 self.diagnosis, self._diag_since, self._normal_since = diag, t, None
                 fired = dj if diag == "airspeed_sensor" else d
                 self._fired = tuple(f"R{i + 1}" for i in range(3) if fired[i]) + (("R5",) if z5 > 1.0 else ())
+                if self._gps_state:
+                    self._fired += ("GPSok",) if self._gps_state > 0 else ("GPSbad",)
                 self._freeze(True, t)
         if self.diagnosis is not None:
             self.reset_test.push(t, np.array((r1, r2)))
@@ -616,8 +644,16 @@ class AirspeedPipeline(Pipeline):
             return "airspeed_sensor"
         since = self._sig_since
         lvl = self._level_only
-        for name, on in (("gps", d[0] and (d[2] or lvl[0]) and quiet[1]),
-                         ("propulsion", d[1] and (d[2] or lvl[1]) and quiet[0])):
+        gps = self._gps_state
+        if gps == 0:  # no position check: Table II through R2 (and R5)
+            gps_on, pitot_by_gps = d[0] and (d[2] or lvl[0]) and quiet[1], False
+        else:  # R1 fired: the GPS check says whether it is the GPS or (GPS consistent) the pitot
+            gps_on = d[0] and gps < 0
+            # (R1's own tests, not the scale guard alone: a scale estimate that wandered in rough air
+            # with GPS consistent is not enough to call the pitot)
+            pitot_by_gps = self._r1_tested and gps > 0 and quiet[1]
+        for name, on in (("gps", gps_on), ("propulsion", d[1] and (d[2] or lvl[1]) and quiet[0]),
+                         ("airspeed_sensor", pitot_by_gps)):
             if not on:
                 since.pop(name, None)
             elif t - since.setdefault(name, t) >= p.isolation_hold_s:
@@ -741,9 +777,15 @@ def open_loop_params(p: AirspeedParams) -> AirspeedParams:
                    theta_guard=1e9, level_test=False)
 
 
+#: the parameters ``calibrate`` fits (and writes into a profile)
+CALIBRATED_KEYS = ("scale0", "theta_uu0", "ar_r1", "ar_r2", "ar_r3", "pfa_per_hour", "weibull_k", "weibull_b",
+                   "weather_ref", "weather_exponent", "reset_axis_r", "reset_axis_slope", "alarm_joint_level",
+                   "scale_guard", "theta_guard", "gps_check_threshold", "level_k", "level_scale0", "level_scale1",
+                   "level_start_scale0", "level_start_scale1")
+
 _CAL_SERIES = ("r1", "r2", "r3", "glrt_r1", "glrt_r2", "glrt_r3", "a_hat", "theta_uu", "turbulence", "armed",
                "level_r1", "level_r2", "level_r3", "armed_r1",
-               "level_start", "level_r5")
+               "level_start", "level_r5", "gps_incons")
 
 
 def _rolling_line(t: np.ndarray, r: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -949,6 +991,12 @@ def calibrate_streams(streams: list[SignalStream], profile: Any, pfa_per_hour: f
     theta_guard = round(base.guard_margin * dev_th, 4)
     lines.append(f"parameter guards: largest fault-free |a_hat - scale0| {dev_a:.4f}, |Theta_uu - theta_uu0| "
                  f"{dev_th:.4f} -> scale_guard {scale_guard}, theta_guard {theta_guard} ({base.guard_margin:g} x)")
+    # GPS consistency check: 1.5 x the largest fault-free value, at least 0.5 m/s
+    e_max = max((float(np.nanmax(runs[i]["gps_incons"][armed[i]])) for i in keep
+                 if np.isfinite(runs[i]["gps_incons"][armed[i]]).any()), default=math.nan)
+    gps_thr = round(max(1.5 * e_max, 0.5), 3) if math.isfinite(e_max) else base.gps_check_threshold
+    lines.append(f"GPS consistency: largest fault-free |position - integrated velocity| / "
+                 f"{base.gps_check_window_s:g} s = {e_max:.3f} m/s -> gps_check_threshold {gps_thr}")
     # reset ellipse (48): 1.5 x the 99.9 % quantile of fault-free |level| and |slope|
     ax_r, ax_s = [], []
     for k in ("r1", "r2"):
@@ -970,10 +1018,11 @@ def calibrate_streams(streams: list[SignalStream], profile: Any, pfa_per_hour: f
         pre + "weather_ref": round(s_ref, 5), pre + "weather_exponent": kappas,
         pre + "reset_axis_r": ax_r, pre + "reset_axis_slope": ax_s,
         pre + "alarm_joint_level": round(joint_level, 4),
-        pre + "scale_guard": scale_guard, pre + "theta_guard": theta_guard,
+        pre + "scale_guard": scale_guard, pre + "theta_guard": theta_guard, pre + "gps_check_threshold": gps_thr,
         pre + "level_k": level_k, pre + "level_scale0": env["cruise"][0], pre + "level_scale1": env["cruise"][1],
         pre + "level_start_scale0": env["start"][0], pre + "level_start_scale1": env["start"][1],
     }
+    assert {k.rsplit(".", 1)[1] for k in values} == set(CALIBRATED_KEYS)
     return CalibrationResult(values, "\n".join(lines), per_flight)
 
 

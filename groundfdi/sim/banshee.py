@@ -351,6 +351,8 @@ class FlightData:
         out["groundspeed"] = (tb, np.maximum(0, np.round(g["groundspeed"] * 100)) / 100.0)
         cog = np.round(np.degrees(g["course"]) % 360.0 * 100) % 36000
         out["course"] = (tb, np.radians(cog / 100.0))
+        for k in ("lat", "lon"):
+            out[k] = (tb, np.round(g[k] * 1e7) / 1e7)
         p = s["global_position"]
         tb = p["t"] + off
         for k in ("vn", "ve", "vd"):

@@ -175,7 +175,8 @@ class Decoder:
                 return []
             if not choose("groundspeed", prio, t):
                 return []
-            return [("groundspeed", m.vel * 0.01), ("course", m.cog * 0.01 * _DEG)]
+            return [("groundspeed", m.vel * 0.01), ("course", m.cog * 0.01 * _DEG), ("lat", m.lat * 1e-7),
+                    ("lon", m.lon * 1e-7)]
 
         return handler
 
@@ -188,6 +189,9 @@ class Decoder:
             if choose("groundspeed", prio, t):
                 out.append(("groundspeed", math.hypot(vn, ve)))
                 out.append(("course", math.atan2(ve, vn) % (2 * math.pi)))
+                if m.lat or m.lon:
+                    out.append(("lat", m.lat * 1e-7))
+                    out.append(("lon", m.lon * 1e-7))
             return out
 
         return handler
