@@ -50,3 +50,11 @@ def test_extreme_k_is_the_gumbel_quantile_with_a_floor() -> None:
     assert k == q
     k2, _ = extreme_k(x, 1e-3, margin=5.0)
     assert k2 == 5.0
+
+
+def test_each_residual_can_have_its_own_time_constant() -> None:
+    lt = LevelTest(2, tau=(5.0, 30.0), k=1.0, scale0=np.ones(2), scale1=np.zeros(2))
+    for _ in range(250):
+        lt.update(np.array([1.0, 1.0]), 0.04)  # 10 s
+    assert lt.level == pytest.approx([1.0 - math.exp(-10.0 / 5.0), 1.0 - math.exp(-10.0 / 30.0)], rel=1e-9)
+    assert lt.ready  # ready once the shortest has filled

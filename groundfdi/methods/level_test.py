@@ -33,15 +33,18 @@ class LevelTest:
     """Exponentially weighted levels of n residuals and their weather-scaled thresholds
     (plain floats: it runs at the telemetry rate)."""
 
-    def __init__(self, n: int, tau: float, k: float, scale0: Sequence[float], scale1: Sequence[float]) -> None:
-        self.tau = tau
+    def __init__(self, n: int, tau: float | Sequence[float], k: float, scale0: Sequence[float],
+                 scale1: Sequence[float]) -> None:
+        taus = [float(tau)] * n if isinstance(tau, (int, float)) else [float(x) for x in tau]
+        self.taus = taus
+        self.tau = min(taus)
         self.k = k
         self.scale0 = [float(x) for x in scale0]
         self.scale1 = [float(x) for x in scale1]
         self.level = [0.0] * n
         self.age = 0.0  # seconds of data in the levels
         self._dt = -1.0
-        self._w = 0.0
+        self._w: list[float] = []
 
     def reset(self) -> None:
         self.level = [0.0] * len(self.level)
@@ -52,11 +55,10 @@ class LevelTest:
 
     def update(self, r: Sequence[float], dt: float) -> list[float]:
         if dt > 0.0:
-            if dt != self._dt:  # the weight of one sample interval, cached for the usual fixed rate
-                self._dt, self._w = dt, 1.0 - math.exp(-dt / self.tau)
-            w = self._w
+            if dt != self._dt:  # the weights of one sample interval, cached for the usual fixed rate
+                self._dt, self._w = dt, [1.0 - math.exp(-dt / tau) for tau in self.taus]
             lv = self.level
-            for i, x in enumerate(r):
+            for i, (x, w) in enumerate(zip(r, self._w, strict=True)):
                 lv[i] += w * (x - lv[i])
             self.age += dt
         return self.level

@@ -156,6 +156,8 @@ class AirspeedParams:
     imu_offset_tau_s: float = param(120.0, doc="R5 is taken about its own running mean over this time (the "
                                     "accelerometer bias and the airframe's drag offset), updated only while the "
                                     "estimators adapt (a cumulative mean until this much flight)", units="s", lo=1.0)
+    imu_level_tau_s: float = param(10.0, doc="time constant of R5's level (the others use level_tau_s)",
+                                   units="s", lo=0.1)
     imu_max_age_s: float = param(0.5, doc="ax older than this: R5 is not updated", units="s", lo=0.01)
     level_scale0: list[float] = param([1.0, 0.5, 1.0, 0.2], doc="fault-free scale of the R1, R2, R3, R5 levels: the "
                                       "envelope of the per-flight largest |level| in calm air (calibrated)",
@@ -285,8 +287,9 @@ class AirspeedPipeline(Pipeline):
                                        theta_uua=p.theta_uua0, theta_max=p.theta_max,
                                        two_parameter=p.two_parameter)
         self.observer.open_loop_when_frozen = p.freeze_open_loop
-        self.level = LevelTest(4, p.level_tau_s, p.level_k, p.level_scale0, p.level_scale1)
-        self.level_start = LevelTest(4, p.level_tau_s, p.level_k, p.level_start_scale0, p.level_start_scale1)
+        taus = (p.level_tau_s, p.level_tau_s, p.level_tau_s, p.imu_level_tau_s)
+        self.level = LevelTest(4, taus, p.level_k, p.level_scale0, p.level_scale1)
+        self.level_start = LevelTest(4, taus, p.level_k, p.level_start_scale0, p.level_start_scale1)
         self._t_arm = [math.inf, math.inf]  # when R2 (flight + arm delay) and R1 (wind known) were armed
         order = max(len(p.ar_r1), len(p.ar_r2), len(p.ar_r3))
         phi = np.zeros((3, order))
