@@ -67,11 +67,15 @@ class LevelTest:
     def ready(self) -> bool:
         return self.age >= self.tau
 
-    def thresholds(self, s: float) -> list[float]:
-        """k m_i(s) for turbulence index ``s`` (already clipped by the caller)."""
+    def thresholds(self, s: float, scale0: Sequence[float] | None = None,
+                   scale1: Sequence[float] | None = None) -> list[float]:
+        """k m_i(s) for turbulence index ``s`` (already clipped by the caller), with this test's
+        envelope or another one (``scale0``, ``scale1``: the start window's)."""
         s = max(s, 0.0)
         k = self.k
-        return [k * (a + b * s) for a, b in zip(self.scale0, self.scale1, strict=True)]
+        a0 = self.scale0 if scale0 is None else scale0
+        a1 = self.scale1 if scale1 is None else scale1
+        return [k * (a + b * s) for a, b in zip(a0, a1, strict=True)]
 
 
 def envelope_law(m_f: np.ndarray, s_f: np.ndarray) -> tuple[float, float]:

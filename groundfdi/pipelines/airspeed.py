@@ -289,7 +289,6 @@ class AirspeedPipeline(Pipeline):
         self.observer.open_loop_when_frozen = p.freeze_open_loop
         taus = (p.level_tau_s, p.level_tau_s, p.level_tau_s, p.imu_level_tau_s)
         self.level = LevelTest(4, taus, p.level_k, p.level_scale0, p.level_scale1)
-        self.level_start = LevelTest(4, taus, p.level_k, p.level_start_scale0, p.level_start_scale1)
         self._t_arm = [math.inf, math.inf]  # when R2 (flight + arm delay) and R1 (wind known) were armed
         order = max(len(p.ar_r1), len(p.ar_r2), len(p.ar_r3))
         phi = np.zeros((3, order))
@@ -481,7 +480,7 @@ class AirspeedPipeline(Pipeline):
             self._gam = (self.gammas[0](turb), self.gammas[1](turb), self.gammas[2](turb))
             s_clip = min(max(turb, p.weather_ratio_lo * p.weather_ref), p.weather_ratio_hi * p.weather_ref)
             self._hl = self.level.thresholds(s_clip)
-            self._hs = self.level_start.thresholds(s_clip)
+            self._hs = self.level.thresholds(s_clip, p.level_start_scale0, p.level_start_scale1)
         gam = self._gam
         self._raw[0, self._raw_pos] = r1
         self._raw[1, self._raw_pos] = r2
@@ -552,12 +551,12 @@ class AirspeedPipeline(Pipeline):
         # the airframe's own drag then looked like a fault for the rest of the flight)
         half = (arm1 and not start1 and (g1 > ff * gam[0] or g3 > ff * gam[2] or z1 > lf or z3 > lf or scale_dev)) or (
             armed and not start2 and (g2 > ff * gam[1] or z2 > lf or z5 > lf or theta_dev))
-        # R2's share of a pitot bias with the gain term on: lambda / (L + lambda) (thrust_observer module doc)
-        lam = min(max(self.observer.damping(n, rho), 0.01), 1.0)
-        r2_share = lam / (p.observer_gain + lam) if not (self.observer.frozen and p.freeze_open_loop) else 1.0
 
         # diagnosis (Table II) and reset to normal (47)-(48)
         if self.diagnosis is None:
+            # R2's share of a pitot bias with the gain term on: lambda / (L + lambda) (thrust_observer doc)
+            lam = min(max(self.observer.damping(n, rho), 0.01), 1.0)
+            r2_share = lam / (p.observer_gain + lam) if not (self.observer.frozen and p.freeze_open_loop) else 1.0
             quiet1 = g1 < ff * gam[0] and z1 < lf
             # R2 quiet for a GPS diagnosis: below its freeze level and nearer 0 than the share of R1's level a
             # pitot fault would give it (otherwise a pitot fault in rough air would be called a GPS fault)
@@ -678,7 +677,7 @@ class AirspeedPipeline(Pipeline):
         if diag is None:
             return [Verdict(f, sn, False) for f, sn in self._QUIET]
         out = []
-        for fault, sensor in (("airspeed_sensor", "airspeed"), ("gps", "gps"), ("propulsion", "propulsion")):
+        for fault, sensor in self._QUIET:
             if diag != fault:
                 out.append(Verdict(fault, sensor, False))
                 continue
