@@ -159,6 +159,7 @@ def trial(n: int, recs: list[tuple[float, bytes]], tmp: Path, cpus: tuple[int, i
     path.write_bytes(b"".join(struct.pack("<dH", t, len(b)) + b for t, b in recs))
     cfg = fleet_config(n)
     mon = Monitor(cfg, ["udpin:127.0.0.1:0"], [], tmp / f"alarms{n}.jsonl", measure=True)
+    alarm_log = mon.log
     out: dict[str, Any] = {"n": n, "messages": len(recs)}
 
     async def main() -> None:
@@ -189,7 +190,7 @@ def trial(n: int, recs: list[tuple[float, bytes]], tmp: Path, cpus: tuple[int, i
         statustext=int(st.size), st_p99_ms=float(np.percentile(st, 99)) if st.size else float("nan"),
         st_max_ms=float(st.max()) if st.size else float("nan"),
         us_per_msg=out["cpu_s"] / max(1, c.messages) * 1e6, aircraft=len(mon.router.aircraft),
-        fsync_max_ms=mon.stats.fsync_max_s * 1e3,
+        fsync_max_ms=(alarm_log.fsync_max_s if alarm_log else 0.0) * 1e3,
     )
     growing = out["p50_last_ms"] > 2.0 * out["p50_first_ms"] + 5.0
     out["passed"] = (out["lost"] == 0 and out["queue_dropped"] == 0 and not growing and out["p99_ms"] <= 50.0

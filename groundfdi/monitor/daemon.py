@@ -26,7 +26,6 @@ from __future__ import annotations
 import asyncio
 import gc
 import math
-import os
 import time
 from array import array
 from collections import deque
@@ -39,7 +38,7 @@ from ..aircraft import Aircraft
 from ..events import Event, Verdict
 from ..profile import MonitorConfig
 from ..router import Router
-from ..sinks import JsonlAlarmLog
+from .alarm_log import DurableAlarmLog
 from .board import AlarmBoard, AlarmEntry, ack_record
 from .links import Link
 from .rate_requests import RateRequester
@@ -69,8 +68,6 @@ class MonitorStats:
     #: (flat arrays: millions of tuples would make the garbage collector pause the loop)
     packet_recv: array = field(default_factory=lambda: array("d"))
     packet_latency: array = field(default_factory=lambda: array("d"))
-    fsync_s: float = 0.0  # time the alarm log's fsyncs took (off the loop), total and worst
-    fsync_max_s: float = 0.0
 
 
 class Monitor:
@@ -112,11 +109,7 @@ class Monitor:
         self.outputs = [UdpOut(u) for u in outs]
         self.encoder = StatusEncoder(config.source_system, config.source_component, signing_key)
         path = alarm_log if alarm_log is not None else config.alarm_log
-        # records are written and flushed per event, fsync'd in a thread just after (``emit``)
-        self.log: JsonlAlarmLog | None = JsonlAlarmLog(path, fsync=False) if path else None
-        self._fsync = fsync
-        self._syncing = False
-        self._dirty = False
+        self.log = DurableAlarmLog(path, fsync) if path else None
         self.board = AlarmBoard()
         self.sinks = list(sinks)
         self.stats = MonitorStats()
@@ -185,7 +178,6 @@ class Monitor:
         for out in self.outputs:
             await out.close()
         if self.log is not None:
-            self._fsync_now()
             self.log.close()
             self.log = None
 
@@ -351,53 +343,15 @@ class Monitor:
     def emit(self, events: list[Event], recv_t: float | None = None) -> None:
         """Log first, then show and send. ``recv_t``: when the packet that caused them arrived.
 
-        The records are written and flushed to the OS before anything is shown or sent: a
-        crash of the monitor loses no alarm anybody saw. The fsync (against a crash of the
-        machine itself) runs in a thread just after, so a slow disk never holds up an alarm
-        or the other aircraft's packets.
+        The records are in the log (flushed to the OS) before anything is shown or sent; the
+        fsync follows off the loop (``alarm_log``).
         """
         unix = self.clock()
-        log = self.log
-        if log is not None:
-            for ev in events:
-                rec = ev.to_dict()
-                rec["unix"] = round(unix, 3)
-                log.write(rec)
+        if self.log is not None:
+            self.log.write_events(events, unix)
         self._release(events, recv_t, unix)
-        if log is not None and self._fsync:
-            self._dirty = True
-            try:
-                loop = asyncio.get_running_loop()
-            except RuntimeError:  # driven by hand (tests): fsync here
-                self._fsync_now()
-                return
-            if not self._syncing:
-                self._start_fsync(loop)
-
-    def _start_fsync(self, loop: asyncio.AbstractEventLoop) -> None:
-        assert self.log is not None
-        self._syncing = True
-        self._dirty = False
-        t0 = time.perf_counter()
-
-        def done(_f: Any) -> None:
-            self._syncing = False
-            dt = time.perf_counter() - t0
-            self.stats.fsync_s += dt
-            self.stats.fsync_max_s = max(self.stats.fsync_max_s, dt)
-            if self._dirty and self.log is not None:  # records written during this fsync
-                self._start_fsync(loop)
-
-        fut = loop.run_in_executor(None, _fsync_quiet, self.log._f.fileno())  # JsonlAlarmLog flushed each record
-        fut.add_done_callback(done)
-
-    def _fsync_now(self) -> None:
-        if self.log is not None and self._fsync:
-            t0 = time.perf_counter()
-            _fsync_quiet(self.log._f.fileno())
-            dt = time.perf_counter() - t0
-            self.stats.fsync_s += dt
-            self.stats.fsync_max_s = max(self.stats.fsync_max_s, dt)
+        if self.log is not None:
+            self.log.sync_soon()
 
     def _release(self, events: list[Event], recv_t: float | None, unix: float) -> None:
         """Show and send events already in the log."""
@@ -431,8 +385,8 @@ class Monitor:
                     st.states[f"{e.fault}/{e.sensor}"].acknowledged = True
             if self.log is not None:
                 self.log.write(ack_record(e, unix - self.t0, unix, ac.t if ac else math.nan))
-        if done:
-            self._fsync_now()
+        if done and self.log is not None:
+            self.log.sync_now()
         return done
 
     def _print_warning(self, w: str) -> None:
@@ -441,13 +395,6 @@ class Monitor:
             if con is not None:
                 con.print(f"[yellow]warning:[/] {w}", highlight=False)
                 return
-
-
-def _fsync_quiet(fd: int) -> None:
-    try:
-        os.fsync(fd)
-    except OSError:  # a full or failing disk must not stop alarms being shown and sent
-        pass
 
 
 def _relative_to(path: str, config_path: str) -> Path:
