@@ -6,8 +6,15 @@ Pipelines return ``Verdict``s (a test's H0/H1 decision per step); for each
 - raise hysteresis: the verdict must be active for ``raise_after_s`` of the
   aircraft's time before the alarm is raised (0 = at once);
 - clear hysteresis: inactive for ``clear_after_s`` before it is cleared;
-- latching: a latched alarm is never cleared by the pipeline (only the
-  operator's acknowledgement in the live monitor releases it);
+- latching: a latched alarm clears only when its condition has cleared
+  (inactive for ``clear_after_s``) *and* the operator has acknowledged it
+  (``acknowledge``), whichever comes last. When the condition clears first,
+  one ``condition_cleared`` info event says so and the alarm stays raised;
+  if the condition returns before the acknowledgement, the alarm is raised
+  again (a new ``raised`` event, unacknowledged).
+  The live monitor latches every critical alarm (``MonitorConfig.latch_critical``);
+  a profile's ``alarm.latch`` latches all of a pipeline's alarms everywhere
+  (in replay, with nobody to acknowledge, they are never cleared);
 - staleness: while a pipeline reports stale inputs it raises one
   ``inputs_stale`` info event; pending raises are forgotten and no fault
   alarm can be raised; alarms already raised stay raised (we do not know).
@@ -23,6 +30,7 @@ else the defaults below.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -30,6 +38,7 @@ from typing import Any
 from .events import Event, Verdict
 from .schema import param
 
+CONDITION_CLEARED = "condition_cleared"  # the info event of a latched alarm whose condition cleared
 RAISE_AFTER_S = 0.0
 CLEAR_AFTER_S = 5.0
 
@@ -52,6 +61,7 @@ class AlarmState:
     inactive_since: float = math.nan
     last: Verdict | None = None
     acknowledged: bool = False
+    condition_cleared: bool = False  # latched: the condition cleared, the acknowledgement awaited
 
 
 @dataclass
@@ -63,6 +73,7 @@ class PipelineAlarms:
     raise_after_s: float = RAISE_AFTER_S
     clear_after_s: float = CLEAR_AFTER_S
     latch: bool = False
+    latch_critical: bool = False  # the live monitor: critical alarms wait for the operator
     states: dict[str, AlarmState] = field(default_factory=dict)
     stale_raised: bool = False
     off_raised: bool = False  # "diagnosis off": inputs below the rates the method needs
@@ -95,20 +106,50 @@ class PipelineAlarms:
                 if st.active_since != st.active_since:  # NaN: newly active
                     st.active_since = t
                 st.last = v
+                if st.condition_cleared and t - st.active_since >= self.raise_after_s:
+                    st.raised = False  # a latched alarm's condition returned: raised again
+                    st.condition_cleared = False
                 if not st.raised and t - st.active_since >= self.raise_after_s:
                     st.raised = True
                     st.acknowledged = False
                     events.append(self._from_verdict(v, t, t_rel, "raised"))
             else:
                 st.active_since = math.nan
-                if st.raised and not self.latch:
+                if st.raised and not st.condition_cleared:
                     if st.inactive_since != st.inactive_since:
                         st.inactive_since = t
                     if t - st.inactive_since >= self.clear_after_s:
-                        st.raised = False
                         st.inactive_since = math.nan
-                        events.append(self._from_verdict(v, t, t_rel, "cleared", st.last))
+                        if self._latched(st) and not st.acknowledged:
+                            st.condition_cleared = True
+                            events.append(self._condition_cleared(st, v, t, t_rel))
+                        else:
+                            st.raised = False
+                            events.append(self._from_verdict(v, t, t_rel, "cleared", st.last))
         return events
+
+    def acknowledge(self, fault: str, sensor: str, t: float, t_rel: float) -> list[Event]:
+        """The operator acknowledged alarm ``fault``/``sensor``: a latched alarm whose condition
+        has cleared clears now; one still active clears when its condition does."""
+        st = self.states.get(f"{fault}/{sensor}")
+        if st is None or not st.raised:
+            return []
+        st.acknowledged = True
+        if not st.condition_cleared:
+            return []
+        st.raised = False
+        st.condition_cleared = False
+        assert st.last is not None
+        return [self._from_verdict(dataclasses.replace(st.last, active=False, message=""), t, t_rel,
+                                   "cleared", st.last)]
+
+    def _latched(self, st: AlarmState) -> bool:
+        return self.latch or (self.latch_critical and st.last is not None and st.last.severity == "critical")
+
+    def _condition_cleared(self, st: AlarmState, v: Verdict, t: float, t_rel: float) -> Event:
+        src = st.last or v
+        return self._event(t, t_rel, CONDITION_CLEARED, src.sensor or v.sensor, "raised", "info",
+                           f"{src.fault} condition cleared; latched until acknowledged", alarm=src.fault)
 
     def notice(self, fault: str, sensor: str, severity: str, message: str, t: float, t_rel: float,
                **evidence: Any) -> Event:

@@ -26,6 +26,7 @@ class Flight:
     sysids: tuple[int, ...] = (1,)
     seed: int = 1
     freeze_airspeed_at: float | None = None  # a blocked pitot: the reading stops changing
+    unfreeze_airspeed_at: float | None = None  # ... and moves again from here
     on_ground: bool = False  # ground speed 0, airspeed frozen at 0 (a sensor at rest)
     nan_airspeed_at: tuple[float, float] | None = None  # NaN airspeed in this window
     gap: tuple[float, float] | None = None  # no messages at all in this window
@@ -67,7 +68,8 @@ def write_flight(path: Path, f: Flight) -> Path:
         for k, s in enumerate(f.sysids):
             e = ems[s]
             v = 0.0 if f.on_ground else f.airspeed + 0.3 * math.sin(0.2 * t + k) + rng.normal(0, 0.2)
-            if f.freeze_airspeed_at is not None and t >= f.freeze_airspeed_at:
+            if f.freeze_airspeed_at is not None and t >= f.freeze_airspeed_at and (
+                    f.unfreeze_airspeed_at is None or t < f.unfreeze_airspeed_at):
                 v = f.extra.setdefault(("frozen", s), v)
             if f.on_ground:
                 v = 0.0

@@ -33,10 +33,47 @@ def test_clear_hysteresis_and_one_alarm_at_a_time():
     assert ev[1].estimate == ev[0].estimate
 
 
-def test_latched_alarm_never_clears():
+def test_latched_alarm_never_clears_without_an_acknowledgement():
     al = PipelineAlarms(1, "airspeed", latch=True, clear_after_s=0.1)
     ev = run(al, [True] * 2 + [False] * 50)
-    assert [e.state for e in ev] == ["raised"]
+    assert [(e.fault, e.state) for e in ev] == [("airspeed_sensor", "raised"), ("condition_cleared", "raised")]
+    assert ev[1].severity == "info" and ev[1].evidence["alarm"] == "airspeed_sensor"
+    assert al.active()  # still raised
+
+
+def test_latched_critical_clears_when_cleared_and_acknowledged_whichever_last():
+    # the condition clears first: the alarm waits for the operator, then clears at the acknowledgement
+    al = PipelineAlarms(1, "airspeed", clear_after_s=0.2, latch_critical=True)
+    ev = run(al, [True] * 3 + [False] * 10)
+    assert [e.fault for e in ev] == ["airspeed_sensor", "condition_cleared"]
+    ev = al.acknowledge("airspeed_sensor", "airspeed", 5.0, 5.0)
+    assert [(e.fault, e.state, e.severity) for e in ev] == [("airspeed_sensor", "cleared", "critical")]
+    assert ev[0].time_boot_s == 5.0 and not al.active()
+    # acknowledged while active: nothing clears then; it clears with its condition
+    al = PipelineAlarms(1, "airspeed", clear_after_s=0.2, latch_critical=True)
+    run(al, [True] * 3)
+    assert al.acknowledge("airspeed_sensor", "airspeed", 0.3, 0.3) == []
+    ev = []
+    for i in range(3, 10):
+        ev += al.update(v(False), False, "", i * 0.1, i * 0.1)
+    assert [(e.fault, e.state) for e in ev] == [("airspeed_sensor", "cleared")]
+    # a warning does not latch; without latch_critical (replay) a critical one clears on its own
+    warn = PipelineAlarms(1, "airspeed", clear_after_s=0.2, latch_critical=True)
+    wv = [Verdict("airspeed_sensor", "airspeed", True, "warning", "w")]
+    evw = warn.update(wv, False, "", 0.0, 0.0) + warn.update([Verdict("airspeed_sensor", "airspeed", False)],
+                                                           False, "", 1.0, 1.0)
+    evw += warn.update([Verdict("airspeed_sensor", "airspeed", False)], False, "", 2.0, 2.0)
+    assert [e.state for e in evw] == ["raised", "cleared"]
+    assert [e.state for e in run(PipelineAlarms(1, "airspeed", clear_after_s=0.2), [True] * 3 + [False] * 5)] \
+        == ["raised", "cleared"]
+
+
+def test_a_latched_condition_that_returns_is_raised_again_unacknowledged():
+    al = PipelineAlarms(1, "airspeed", clear_after_s=0.2, latch_critical=True)
+    ev = run(al, [True] * 3 + [False] * 5 + [True] * 2)
+    assert [(e.fault, e.state) for e in ev] == [("airspeed_sensor", "raised"), ("condition_cleared", "raised"),
+                                                ("airspeed_sensor", "raised")]
+    assert al.acknowledge("airspeed_sensor", "airspeed", 2.0, 2.0) == []  # active again: nothing clears
 
 
 def test_not_started_is_not_stale():

@@ -205,3 +205,49 @@ def test_twenty_aircraft_still_fit(tmp_path: Path, size: tuple[int, int]) -> Non
     assert len(lines) <= size[1] and max(len(x) for x in lines) <= size[0]
     assert "sys7 " in text and "FDI AIRSPEED FAULT sys7 airspeed FROZEN" in text
     assert "more" in text or all(f"sys{s} " in text for s in range(1, 21))
+
+
+def _fed(tmp_path: Path, latch: bool) -> tuple[Monitor, FakeClock]:
+    """sys1's pitot frozen from 4 s to 12 s of a 24 s flight, through the monitor by hand."""
+    log = write_flight(tmp_path / "thaw.tlog", Flight(duration=24.0, freeze_airspeed_at=4.0,
+                                                     unfreeze_airspeed_at=12.0, gcs_statustext=False))
+    recs = list(read_tlog(log))
+    clock = FakeClock(recs[0][0])
+    cfg = replace(load_config(str(ROOT / "configs" / "monitor.toml")), latch_critical=latch,
+                              operator="test-operator")
+    m = Monitor(cfg, [], [], tmp_path / "a.jsonl", clock=clock, fsync=False)
+    m.t0 = recs[0][0]
+    for t, msg in recs:
+        clock.t = t
+        m.dispatch(None, None, msg, t)
+    return m, clock
+
+
+def test_a_critical_alarm_latches_until_cleared_and_acknowledged(tmp_path: Path) -> None:
+    m, clock = _fed(tmp_path, latch=True)
+    ev = read_jsonl(tmp_path / "a.jsonl")
+    pit = [(e["fault"], e["state"]) for e in ev if e["pipeline"] == "health" and e["sensor"] == "airspeed"]
+    # the condition cleared after the thaw, the alarm did not: it waits for the operator
+    assert pit == [("airspeed_sensor", "raised"), ("condition_cleared", "raised")], pit
+    [entry] = m.board.visible()
+    assert entry.status == "LATCHED" and m.board.ringing
+    assert "LATCHED" in render(m, 200, 60)
+    clock.t += 2.0
+    done = m.acknowledge()
+    assert [e.key for e in done] == [entry.key]
+    ev = read_jsonl(tmp_path / "a.jsonl")
+    ack = [e for e in ev if e["state"] == "acknowledged"]
+    assert len(ack) == 1 and ack[0]["evidence"]["by"] == "test-operator" and "test-operator" in ack[0]["message"]
+    assert ack[0]["unix"] == pytest.approx(clock.t, abs=1e-3)
+    cleared = [e for e in ev if e["fault"] == "airspeed_sensor" and e["state"] == "cleared"]
+    assert len(cleared) == 1 and ev.index(cleared[0]) > ev.index(ack[0])  # cleared by the acknowledgement
+    assert m.board.visible() == [] and not m.board.ringing
+    st = m.router.aircraft[1].alarms["health"].states["airspeed_sensor/airspeed"]
+    assert not st.raised
+
+
+def test_without_latching_the_alarm_clears_with_its_condition(tmp_path: Path) -> None:
+    m, _ = _fed(tmp_path, latch=False)
+    pit = [(e["fault"], e["state"]) for e in read_jsonl(tmp_path / "a.jsonl")
+           if e["pipeline"] == "health" and e["sensor"] == "airspeed"]
+    assert pit == [("airspeed_sensor", "raised"), ("airspeed_sensor", "cleared")], pit

@@ -18,6 +18,7 @@ from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
 
+from ..alarms import CONDITION_CLEARED
 from ..events import Event
 from ..sinks import statustext
 
@@ -44,6 +45,7 @@ class AlarmEntry:
     acknowledged: bool = False
     ack_unix: float = math.nan
     times_raised: int = 1
+    condition_cleared: bool = False  # latched: the condition cleared, waiting for the acknowledgement
 
     @property
     def key(self) -> Key:
@@ -51,6 +53,8 @@ class AlarmEntry:
 
     @property
     def status(self) -> str:
+        if self.active and self.condition_cleared:
+            return "LATCHED"  # the condition cleared; acknowledging clears it
         if self.active:
             return "ACTIVE" if not self.acknowledged else "ACTIVE ack"
         return "CLEARED unack" if not self.acknowledged else "cleared"
@@ -65,6 +69,11 @@ class AlarmBoard:
     def apply(self, ev: Event, unix: float) -> AlarmEntry | None:
         """Mirror one event; returns the entry it touched (None for info events)."""
         self.recent.append((unix, ev))
+        if ev.fault == CONDITION_CLEARED:  # the alarm manager's note on a latched alarm
+            latched = self.entries.get((ev.sysid, ev.pipeline, ev.evidence.get("alarm", ""), ev.sensor))
+            if latched is not None:
+                latched.condition_cleared = True
+            return latched
         if ev.severity not in BOARD_SEVERITIES:
             return None
         key: Key = (ev.sysid, ev.pipeline, ev.fault, ev.sensor)
@@ -81,6 +90,7 @@ class AlarmBoard:
                 e.raised_t, e.raised_unix = ev.t, unix
                 e.cleared_t = math.nan
                 e.active = True
+                e.condition_cleared = False
                 e.acknowledged = False
                 e.ack_unix = math.nan
             return e
@@ -141,8 +151,8 @@ class AlarmBoard:
         return [e for e in self.entries.values() if e.sysid == sysid and e.active]
 
 
-def ack_record(e: AlarmEntry, t_rel: float, unix: float, time_boot_s: float) -> dict[str, Any]:
-    """The JSONL record of an acknowledgement (the event shape, state "acknowledged")."""
+def ack_record(e: AlarmEntry, t_rel: float, unix: float, time_boot_s: float, by: str) -> dict[str, Any]:
+    """The JSONL record of an acknowledgement (the event shape, state "acknowledged"), with who."""
     return {
         "t": round(t_rel, 3),
         "time_boot_s": round(time_boot_s, 3) if time_boot_s == time_boot_s else None,
@@ -152,8 +162,14 @@ def ack_record(e: AlarmEntry, t_rel: float, unix: float, time_boot_s: float) -> 
         "sensor": e.sensor,
         "state": "acknowledged",
         "severity": e.severity,
-        "message": f"acknowledged by the operator ({'active' if e.active else 'already cleared'})",
+        "message": f"acknowledged by {by} ({_ack_state(e)})",
         "estimate": {},
-        "evidence": {"raised_t": round(e.raised_t, 3)},
+        "evidence": {"raised_t": round(e.raised_t, 3), "by": by},
         "unix": round(unix, 3),
     }
+
+
+def _ack_state(e: AlarmEntry) -> str:
+    if not e.active:
+        return "already cleared"
+    return "condition cleared: alarm clears" if e.condition_cleared else "still active"

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import asyncio
 import gc
+import getpass
 import math
 import time
 from array import array
@@ -111,6 +112,7 @@ class Monitor:
         path = alarm_log if alarm_log is not None else config.alarm_log
         self.log = DurableAlarmLog(path, fsync) if path else None
         self.board = AlarmBoard()
+        self.operator = config.operator or _login_name()
         self.sinks = list(sinks)
         self.stats = MonitorStats()
         self.lost: set[int] = set()
@@ -230,6 +232,8 @@ class Monitor:
 
     def _on_new(self, ac: Aircraft) -> None:
         self.created[ac.sysid] = self.clock()
+        for pa in ac.alarms.values():
+            pa.latch_critical = self.config.latch_critical
         self._take_router_warnings()
         if self._running:
             self._start_worker(ac)
@@ -373,19 +377,23 @@ class Monitor:
                     self.stats.latencies.append(time.time() - recv_t)
 
     def acknowledge(self, index: int | None = None) -> list[AlarmEntry]:
-        """The operator acknowledges alarm ``index`` (1-based as listed) or all: the bell
-        stops, and each acknowledgement is logged with its time."""
+        """The operator acknowledges alarm ``index`` (1-based as listed) or all: the bell stops,
+        each acknowledgement is logged with who and when, and a latched alarm whose condition
+        has cleared clears (the alarm manager decides, ``PipelineAlarms.acknowledge``)."""
         unix = self.clock()
+        t_rel = unix - self.t0
         done = self.board.acknowledge(index, unix)
+        released: list[Event] = []
         for e in done:
             ac = self.router.aircraft.get(e.sysid)
-            if ac is not None:
-                st = ac.alarms.get(e.pipeline)
-                if st is not None and f"{e.fault}/{e.sensor}" in st.states:
-                    st.states[f"{e.fault}/{e.sensor}"].acknowledged = True
             if self.log is not None:
-                self.log.write(ack_record(e, unix - self.t0, unix, ac.t if ac else math.nan))
-        if done and self.log is not None:
+                self.log.write(ack_record(e, t_rel, unix, ac.t if ac else math.nan, self.operator))
+            pa = ac.alarms.get(e.pipeline) if ac is not None else None
+            if pa is not None:
+                released += pa.acknowledge(e.fault, e.sensor, ac.t, t_rel)
+        if released:
+            self.emit(released)
+        elif done and self.log is not None:
             self.log.sync_now()
         return done
 
@@ -395,6 +403,13 @@ class Monitor:
             if con is not None:
                 con.print(f"[yellow]warning:[/] {w}", highlight=False)
                 return
+
+
+def _login_name() -> str:
+    try:
+        return getpass.getuser()
+    except (KeyError, OSError):  # no login name (a container without a passwd entry)
+        return "operator"
 
 
 def _relative_to(path: str, config_path: str) -> Path:

@@ -237,6 +237,10 @@ class MonitorConfig:
     request_rates: bool = param(
         False, doc="ask each aircraft for the message rates its pipelines need (MAV_CMD_SET_MESSAGE_INTERVAL, "
                    "else REQUEST_DATA_STREAM) and say when they do not arrive; `monitor --request-rates`")
+    latch_critical: bool = param(
+        True, doc="a critical alarm stays raised until its condition has cleared and the operator has "
+                  "acknowledged it (false: it clears with its condition, as in replay)")
+    operator: str = param("", doc="who acknowledges, in the alarm log (empty: the login name)")
     signing_key_file: str = param("", doc="file with the MAVLink 2 signing passphrase (empty: off)")
     require_signing: bool = param(False, doc="drop unsigned / wrongly signed packets")
     path: str = param("", doc="(set by the loader)")
