@@ -4,6 +4,7 @@ reboots. Unit cases on ``BootClock``, then whole-log cases on the simulated pito
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +24,26 @@ HOUR = 3600.0
 # ---------------------------------------------------------------- BootClock
 def _feed(c: BootClock, t: float, recv: float, mtype: str = "ATTITUDE") -> str:
     return c.timed(mtype, t, recv)
+
+
+def test_untimed_frames_of_a_burst_keep_their_place_between_the_timed_ones() -> None:
+    """25 Hz ATTITUDE (timed) and VFR_HUD (untimed) alternating; from 2 s on they arrive in bursts
+    of 0.3 s sharing one receive time (a stalled sender or receiver). Each VFR_HUD is stamped
+    within one interval of when it was sent, not at the burst's receive time."""
+    c = BootClock()
+    dt = 0.04
+    errors = []
+    for i in range(150):
+        t = 100.0 + i * dt
+        sent = 1000.0 + i * dt
+        recv = sent if i < 50 else 1000.0 + (math.floor((i * dt) / 0.3) + 1) * 0.3 + 0.01
+        assert c.timed("ATTITUDE", t, recv) == OK
+        u = c.untimed(recv)
+        assert u is not None
+        errors.append(u - t)
+    assert max(abs(e) for e in errors[:50]) < 1e-6
+    assert max(errors[50:]) <= dt + 1e-9 and min(errors[50:]) >= 0.0  # without the cap: up to 0.3 s late
+    assert max(errors[50:]) > 0.5 * dt  # the cap is what bounds them (the bursts do delay them)
 
 
 def test_one_wild_timed_sample_changes_nothing() -> None:

@@ -62,6 +62,7 @@ class MonitorStats:
     statustext_sent: int = 0
     heartbeats_sent: int = 0
     max_backlog: int = 0
+    frames: Any = None  # the dashboard's FrameStats, when it was shown
     #: seconds from a packet's reception (kernel time stamp where there is one) to the
     #: STATUSTEXT it caused being sent (real clock only)
     latencies: deque[float] = field(default_factory=lambda: deque(maxlen=100_000))

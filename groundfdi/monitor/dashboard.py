@@ -39,10 +39,10 @@ from rich.table import Table
 from rich.text import Text
 
 from .board import AlarmEntry
+from .render_budget import RenderBudget
 from .views import STYLE_ALARM, STYLE_LOST, AircraftView, fmt_clock, fmt_estimate
 
 BELL_EVERY_S = 3.0
-REFRESH_S = 0.25
 STYLE_CLEARED = "bold black on yellow"
 
 
@@ -304,6 +304,7 @@ async def run_dashboard(mon: Any, stop: asyncio.Event, duration: float | None = 
     loop = asyncio.get_running_loop()
     end = None if duration is None else loop.time() + duration
     dash = Dashboard(mon)
+    budget = RenderBudget()
     last_bell = -math.inf
     with cbreak_stdin() as tty, Live(dash, console=console, auto_refresh=False, screen=True,
                                       redirect_stdout=True, redirect_stderr=True) as live:
@@ -316,18 +317,19 @@ async def run_dashboard(mon: Any, stop: asyncio.Event, duration: float | None = 
                     for key in data:
                         handle_key(mon, key, stop)
                     if data:
-                        live.update(dash, refresh=True)
+                        budget.draw(live, dash)
 
             loop.add_reader(fd, on_key)
         try:
             while not stop.is_set() and (end is None or loop.time() < end):
-                live.update(dash, refresh=True)
+                wait = budget.frame(live, dash, behind=mon.backlog() > 0 or any(l.burst for l in mon.links))
                 if mon.board.ringing and loop.time() - last_bell >= BELL_EVERY_S:
                     console.bell()
                     last_bell = loop.time()
                 with contextlib.suppress(TimeoutError):
-                    await asyncio.wait_for(stop.wait(), REFRESH_S)
+                    await asyncio.wait_for(stop.wait(), wait)
         finally:
+            mon.stats.frames = budget.stats
             if tty:
                 loop.remove_reader(sys.stdin.fileno())
 

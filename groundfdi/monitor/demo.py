@@ -18,7 +18,9 @@ reboot (the monitor resets that aircraft's pipelines and says so).
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import os
+import threading
 import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import replace
@@ -155,6 +157,53 @@ class UdpStreamer:
             await asyncio.sleep(0)
 
 
+class SenderThread:
+    """The demo aircraft's streamers on their own event loop in a thread: like aircraft behind a
+    radio, they keep their pace whatever the monitor's loop is doing (drawing the dashboard, a
+    burst of work), so what the pipelines receive does not depend on whether the screen is drawn."""
+
+    def __init__(self) -> None:
+        self.streamers: list[UdpStreamer] = []
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._thread: threading.Thread | None = None
+        self._main: asyncio.Future[Any] | None = None
+
+    def start(self, streamers: list[UdpStreamer]) -> None:
+        self.streamers = streamers
+        ready = threading.Event()
+
+        def run() -> None:
+            loop = asyncio.new_event_loop()
+            self._loop = loop
+
+            async def main() -> None:
+                self._main = asyncio.ensure_future(asyncio.gather(*(s.run() for s in streamers),
+                                                                  return_exceptions=True))
+                ready.set()
+                with contextlib.suppress(asyncio.CancelledError):
+                    await self._main
+
+            try:
+                loop.run_until_complete(main())
+            finally:
+                ready.set()
+                loop.close()
+
+        self._thread = threading.Thread(target=run, name="demo aircraft", daemon=True)
+        self._thread.start()
+        ready.wait(5.0)
+
+    def stop(self) -> None:
+        """Stop streaming (from any thread) and wait for the thread."""
+        if self._thread is None:
+            return
+        loop, main = self._loop, self._main
+        if loop is not None and main is not None and not loop.is_closed():
+            with contextlib.suppress(RuntimeError):  # the loop closed meanwhile
+                loop.call_soon_threadsafe(main.cancel)
+        self._thread.join(5.0)
+
+
 def merge(*streams: Iterable[Record]) -> list[Record]:
     """Several aircraft on one link: records merged by time (stable)."""
     out = [r for s in streams for r in s]
@@ -174,9 +223,10 @@ def demo_alarm_log() -> Path:
 async def run_demo(port: int = 0, fault_at: float = 60.0, speed: float = 1.0, dashboard: bool = True,
                    alarm_log: str | None = None,
                    statustext_out: list[str] | None = None, duration: float | None = None,
-                   config: Any = None, on_monitor: Callable[[Any], None] | None = None) -> int:
+                   config: Any = None, on_monitor: Callable[[Any], None] | None = None,
+                   console: Any = None) -> int:
     """Run the demo until Ctrl-C / ``q`` / ``duration``; ``on_monitor`` gets the monitor
-    (tests look at it afterwards)."""
+    (tests look at it afterwards); ``console``: where the dashboard or the events go."""
     from rich.console import Console
 
     from ..sinks import ConsoleSink
@@ -187,38 +237,35 @@ async def run_demo(port: int = 0, fault_at: float = 60.0, speed: float = 1.0, da
     cfg = replace(cfg, require_signing=False, signing_key_file="")
     if alarm_log is None:
         alarm_log = str(demo_alarm_log())
-    console = Console() if not dashboard else Console(stderr=True)
+    if console is None:
+        console = Console() if not dashboard else Console(stderr=True)
     sinks = [ConsoleSink(console)] if not dashboard else []
     mon = Monitor(cfg, [f"udpin:127.0.0.1:{port}"], statustext_out or [], alarm_log, sinks=sinks)
     if on_monitor is not None:
         on_monitor(mon)
-    streamers: list[UdpStreamer] = []
-    tasks: list[asyncio.Task[Any]] = []
+    sender = SenderThread()
 
     async def feed() -> None:
         while mon.links[0].local_address is None:  # open once run_monitor has started the monitor
             await asyncio.sleep(0.05)
         addr = ("127.0.0.1", mon.links[0].local_address[1])
         flights = await render_all(fault_at)
+        streamers = []
         for sysid, recs in flights:
             if isinstance(recs, BaseException):  # a simulator being finished must not stop the demo
                 mon.warnings.append(f"sys{sysid}: simulator failed: {type(recs).__name__}: {recs}")
                 continue
-            s = UdpStreamer(recs, addr, speed=speed, loops=0)
-            streamers.append(s)
-            tasks.append(asyncio.create_task(s.run(), name=f"sim sys{sysid}"))
-
-    async def stop_streams() -> None:
-        for t in tasks:
-            t.cancel()
-        for t in tasks:
-            try:
-                await t
-            except (asyncio.CancelledError, Exception):
-                pass
+            streamers.append(UdpStreamer(recs, addr, speed=speed, loops=0))
+        sender.start(streamers)
 
     feeder = asyncio.create_task(feed())
-    tasks.append(feeder)
+
+    async def stop_streams() -> None:
+        feeder.cancel()
+        with contextlib.suppress(asyncio.CancelledError, Exception):
+            await feeder
+        await asyncio.to_thread(sender.stop)
+
     if not dashboard:
         console.print(f"groundfdi demo: 3 simulated aircraft, faults from t = {fault_at:.0f} s "
                       f"({speed:g}x real time); Ctrl-C to stop", highlight=False)

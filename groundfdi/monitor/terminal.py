@@ -50,7 +50,7 @@ async def run_monitor(mon: Any, dashboard: bool, duration: float | None, console
         if dashboard:
             from .dashboard import run_dashboard
 
-            await run_dashboard(mon, stop, duration)
+            await run_dashboard(mon, stop, duration, console=console)
         else:
             await mon.run(stop, duration)
     finally:

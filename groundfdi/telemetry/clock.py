@@ -29,9 +29,12 @@ to what real links do:
   at once, nothing is reset;
 - a message without a boot clock gets ``recv_t - offset``, but only within ``[last_boot -
   REBOOT_BACK_S, last_boot + lead]`` (lead: ``UNTIMED_LEAD_S`` or twice the timed messages' interval)
-  while timed messages flow: outside it the receive clock disagrees with the vehicle (a step not yet
-  confirmed, or the first messages after a silence) and the sample is dropped (counted), so a
-  stepped record clock cannot put an airspeed sample hours ahead of the attitude. After
+  while timed messages flow, and never later than the next timed sample is due (last boot time +
+  the timed messages' mean interval: in a burst the frames share one receive time but an untimed
+  one was sent between its timed neighbours); outside the window the receive clock disagrees
+  with the vehicle (a step not yet confirmed, or the first messages after a silence) and the
+  sample is dropped (counted), so a stepped record clock cannot put an airspeed sample hours ahead
+  of the attitude. After
   ``UNTIMED_ALONE`` untimed messages with no timed one, the untimed ones carry the clock.
 """
 
@@ -188,7 +191,10 @@ class BootClock:
             return t  # no timed message for a while: the untimed ones are the clock
         lead = max(UNTIMED_LEAD_S, 2.0 * self.timed_interval)
         if self.last_boot - REBOOT_BACK_S <= t <= self.last_boot + lead:
-            return t
+            # Arriving in a burst (a radio catching up, a busy sender or receiver) the frames carry
+            # their boot times but share one receive time: an untimed one was sent between the
+            # timed ones around it, so it is never stamped later than the next timed sample is due.
+            return min(t, self.last_boot + self.timed_interval) if self.timed_interval > 0 else t
         self.counters.suspect += 1
         return None
 
@@ -204,7 +210,8 @@ class BootClock:
             self.offset += 0.002 * (off - self.offset)
         if t >= self.last_boot:
             if self.last_boot > -math.inf:
-                self.timed_interval += 0.05 * (t - self.last_boot - self.timed_interval)
+                step = t - self.last_boot
+                self.timed_interval += 0.05 * (step - self.timed_interval) if self.timed_interval else step
             self.last_boot = t
             self.last_boot_recv = recv_t
 

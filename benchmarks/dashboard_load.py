@@ -1,0 +1,116 @@
+"""Does drawing the dashboard change the alarms? The demo with its dashboard against headless,
+on a machine kept busy by burner processes (both cores), N runs each.
+
+    python benchmarks/dashboard_load.py [--runs 10] [--fault-at 60] [--after 60] [--burners 2] [--update-docs]
+
+Each run is `groundfdi demo` (three aircraft on loopback UDP, faults at --fault-at) for
+fault_at + after seconds; with the dashboard it renders a real rich Live screen (200x60) into
+an off-screen terminal. Reported per mode: runs in which each demo alarm was raised (the Banshee
+pitot clog, the Citation airspeed bias, the Vireo right elevon), their delays after the fault,
+and the Citation bias estimate; and the dashboard's frames and render time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import io
+import multiprocessing as mp
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from rich.console import Console
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from groundfdi.monitor import demo  # noqa: E402
+from groundfdi.sinks import read_jsonl  # noqa: E402
+
+EXPECTED = {(1, "airspeed_sensor"): "Banshee pitot clog", (2, "airspeed_sensor"): "Citation airspeed bias",
+            (3, "right_elevon_stuck"): "Vireo right elevon"}
+
+
+def _burn(stop: mp.Event) -> None:  # type: ignore[valid-type]
+    x = 0
+    while not stop.is_set():
+        for _ in range(100_000):
+            x += 1
+
+
+def one_run(dashboard: bool, fault_at: float, after: float, tmp: Path, k: int) -> dict:
+    log = tmp / f"{'dash' if dashboard else 'head'}{k}.jsonl"
+    box: list = []
+    con = (Console(file=io.StringIO(), force_terminal=True, width=200, height=60) if dashboard
+           else Console(file=io.StringIO()))
+    asyncio.run(demo.run_demo(fault_at=fault_at, dashboard=dashboard, alarm_log=str(log),
+                              duration=fault_at + after, on_monitor=box.append, console=con))
+    ev = read_jsonl(log)
+    out: dict = {"raised": {}, "bias": None}
+    for e in ev:
+        key = (e["sysid"], e["fault"])
+        if key in EXPECTED and e["state"] == "raised" and key not in out["raised"]:
+            out["raised"][key] = e["t"] - fault_at
+        if e["sysid"] == 2 and e["fault"] == "airspeed_sensor" and e["state"] == "raised":
+            out["bias"] = e.get("estimate", {}).get("magnitude")
+    mon = box[0]
+    fs = mon.stats.frames
+    out["frames"] = None if fs is None else {"frames": fs.frames, "deferred": fs.deferred,
+                                            "render_ms": fs.render_ms, "max_ms": 1e3 * fs.render_max_s}
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--runs", type=int, default=10)
+    ap.add_argument("--fault-at", type=float, default=60.0)
+    ap.add_argument("--after", type=float, default=60.0)
+    ap.add_argument("--burners", type=int, default=2)
+    ap.add_argument("--update-docs", action="store_true")
+    a = ap.parse_args()
+    stop = mp.Event()
+    burners = [mp.Process(target=_burn, args=(stop,), daemon=True) for _ in range(a.burners)]
+    for b in burners:
+        b.start()
+    res: dict[str, list[dict]] = {"headless": [], "dashboard": []}
+    t0 = time.time()
+    try:
+        with tempfile.TemporaryDirectory() as d:
+            for k in range(a.runs):
+                for mode in ("headless", "dashboard"):
+                    r = one_run(mode == "dashboard", a.fault_at, a.after, Path(d), k)
+                    res[mode].append(r)
+                    print(mode, k, {EXPECTED[x]: round(v, 1) for x, v in r["raised"].items()}, r["frames"],
+                          flush=True)
+    finally:
+        stop.set()
+        for b in burners:
+            b.join(2)
+    lines = [f"{a.runs} runs per mode, faults at {a.fault_at:g} s, each run {a.fault_at + a.after:g} s, "
+             f"{a.burners} burner processes; {time.time() - t0:.0f} s in all", "",
+             "| mode | " + " | ".join(EXPECTED.values()) + " | frames, deferred, render ms mean / max (medians) |",
+             "|---|---|---|---|---|"]
+    for mode, rs in res.items():
+        cells = []
+        for key in EXPECTED:
+            d = [r["raised"][key] for r in rs if key in r["raised"]]
+            cells.append(f"{len(d)}/{len(rs)}" + (f", {statistics.median(d):.1f} s" if d else ""))
+        fr = [r["frames"] for r in rs if r["frames"]]
+        frames = (f"{statistics.median(f['frames'] for f in fr):.0f}, "
+                  f"{statistics.median(f['deferred'] for f in fr):.0f}, "
+                  f"{statistics.median(f['render_ms'] for f in fr):.1f} / "
+                  f"{statistics.median(f['max_ms'] for f in fr):.0f}") if fr else "-"
+        lines.append(f"| {mode} | " + " | ".join(cells) + f" | {frames} |")
+    body = "\n".join(lines)
+    print(body)
+    if a.update_docs:
+        from _docs import update_section
+
+        update_section("dashboard under load (issue 12 item 4)", body,
+                       "python benchmarks/dashboard_load.py " + " ".join(sys.argv[1:]).replace("--update-docs", ""))
+
+
+if __name__ == "__main__":
+    main()
