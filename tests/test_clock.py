@@ -13,7 +13,7 @@ from logtools import rewrite_tlog, tlog_records
 
 from groundfdi.aircraft import Aircraft
 from groundfdi.replay import replay
-from groundfdi.telemetry.clock import DROP, OK, REBOOT, BootClock, boot_time
+from groundfdi.telemetry.clock import DROP, OK, REBOOT, UNTIMED_SLACK_S, BootClock, boot_time
 
 LOGS = Path(__file__).resolve().parent.parent / "replay_logs"
 STEP = LOGS / "banshee_step.tlog"
@@ -42,7 +42,7 @@ def test_untimed_frames_of_a_burst_keep_their_place_between_the_timed_ones() -> 
         assert u is not None
         errors.append(u - t)
     assert max(abs(e) for e in errors[:50]) < 1e-6
-    assert max(errors[50:]) <= dt + 1e-9 and min(errors[50:]) >= 0.0  # without the cap: up to 0.3 s late
+    assert max(errors[50:]) <= dt + UNTIMED_SLACK_S + 1e-9 and min(errors[50:]) >= 0.0  # uncapped: 0.3 s late
     assert max(errors[50:]) > 0.5 * dt  # the cap is what bounds them (the bursts do delay them)
 
 

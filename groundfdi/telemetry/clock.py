@@ -30,7 +30,7 @@ to what real links do:
 - a message without a boot clock gets ``recv_t - offset``, but only within ``[last_boot -
   REBOOT_BACK_S, last_boot + lead]`` (lead: ``UNTIMED_LEAD_S`` or twice the timed messages' interval)
   while timed messages flow, and never later than the next timed sample is due (last boot time +
-  the timed messages' mean interval: in a burst the frames share one receive time but an untimed
+  the longest recent gap between timed samples + 10 ms: in a burst the frames share one receive time but an untimed
   one was sent between its timed neighbours); outside the window the receive clock disagrees
   with the vehicle (a step not yet confirmed, or the first messages after a silence) and the
   sample is dropped (counted), so a stepped record clock cannot put an airspeed sample hours ahead
@@ -57,6 +57,11 @@ CONFIRM_TYPES = 2
 CONFIRM_SAMPLES_ONE_TYPE = 5
 #: an untimed sample may lead the last boot-clock sample by this much (a 1 Hz timed stream, latency)
 UNTIMED_LEAD_S = 2.0
+#: ... plus this (time_boot_ms rounding, sender jitter)
+UNTIMED_SLACK_S = 0.01
+#: per timed sample, the remembered longest gap between timed samples shrinks by this factor
+#: (about 200 samples, seconds at telemetry rates, to forget a slower stream)
+GAP_DECAY = 0.995
 #: untimed messages in a row with no timed one: the timed stream is absent, untimed ones lead
 UNTIMED_ALONE = 50
 
@@ -126,6 +131,7 @@ class BootClock:
     last_boot_recv: float = math.nan  # receive time of that sample
     untimed_run: int = 0
     timed_interval: float = 0.0  # EWMA of the boot-clock advance per timed sample
+    timed_gap: float = 0.0  # the longest recent advance (a slowly decaying maximum)
     counters: ClockCounters = field(default_factory=ClockCounters)
     _back: list[_Candidate] = field(default_factory=list)  # candidates for a reboot
     _ahead: list[_Candidate] = field(default_factory=list)  # candidates for a forward jump
@@ -194,7 +200,7 @@ class BootClock:
             # Arriving in a burst (a radio catching up, a busy sender or receiver) the frames carry
             # their boot times but share one receive time: an untimed one was sent between the
             # timed ones around it, so it is never stamped later than the next timed sample is due.
-            return min(t, self.last_boot + self.timed_interval) if self.timed_interval > 0 else t
+            return min(t, self.last_boot + self.timed_gap + UNTIMED_SLACK_S) if self.timed_gap > 0 else t
         self.counters.suspect += 1
         return None
 
@@ -211,7 +217,8 @@ class BootClock:
         if t >= self.last_boot:
             if self.last_boot > -math.inf:
                 step = t - self.last_boot
-                self.timed_interval += 0.05 * (step - self.timed_interval) if self.timed_interval else step
+                self.timed_interval += 0.05 * (step - self.timed_interval)
+                self.timed_gap = max(step, GAP_DECAY * self.timed_gap)
             self.last_boot = t
             self.last_boot_recv = recv_t
 
