@@ -26,8 +26,13 @@ def test_a_profile_name_resolves_outside_the_repository(tmp_path, monkeypatch):
 
 
 def test_the_wheel_ships_the_profiles_and_replays_outside_the_repo(tmp_path):
-    """Build the wheel, unpack it (a pure-Python wheel installs by unpacking) and replay a shipped log
-    with a shipped profile from a directory that has no configs/."""
+    """Build the wheel, pip-install it into a fresh venv outside the repository and run its
+    `groundfdi` script on a shipped log with a shipped profile, from a directory with no configs/.
+    The dependencies (numpy, scipy, pymavlink, ...) come from this environment through a path
+    entry, so no index is needed; the package itself is only the wheel's."""
+    import sysconfig
+    import venv
+
     build = subprocess.run(
         [sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(tmp_path / "w"), str(ROOT)],
         capture_output=True, text=True, timeout=180,
@@ -37,17 +42,28 @@ def test_the_wheel_ships_the_profiles_and_replays_outside_the_repo(tmp_path):
     (whl,) = (tmp_path / "w").glob("groundfdi-*.whl")
     names = zipfile.ZipFile(whl).namelist()
     assert {"groundfdi/configs/banshee.toml", "groundfdi/configs/monitor.toml"} <= set(names)
-    site = tmp_path / "site"
-    zipfile.ZipFile(whl).extractall(site)
+    fresh = tmp_path / "fresh"
+    venv.create(fresh, with_pip=False)
+    py = fresh / "bin" / "python"
+    site = Path(subprocess.run([str(py), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+                               capture_output=True, text=True, check=True).stdout.strip())
+    # dependencies from here; a plain path entry does not run this environment's editable-install hook
+    (site / "deps.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
+    inst = subprocess.run([sys.executable, "-m", "pip", "--python", str(py), "install", "--no-deps", "--no-index",
+                           "-q", str(whl)], capture_output=True, text=True, timeout=180)
+    if inst.returncode != 0 and "no such option: --python" in inst.stderr:
+        pytest.skip("pip too old for --python")
+    assert inst.returncode == 0, inst.stderr
     run = tmp_path / "elsewhere"
     run.mkdir()
-    env = dict(os.environ, PYTHONPATH=str(site))
-    code = "import groundfdi.profile as p; print(p.load_profile('banshee').path)"
-    where = subprocess.run([sys.executable, "-c", code], cwd=run, env=env, capture_output=True, text=True)
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    code = "import groundfdi, groundfdi.profile as p; print(groundfdi.__file__); print(p.load_profile('banshee').path)"
+    where = subprocess.run([str(py), "-c", code], cwd=run, env=env, capture_output=True, text=True)
     assert where.returncode == 0, where.stderr
-    assert Path(where.stdout.strip()) == site / "groundfdi" / "configs" / "banshee.toml"
+    pkg, prof = where.stdout.split()
+    assert Path(pkg).is_relative_to(site) and Path(prof) == site / "groundfdi" / "configs" / "banshee.toml"
     replay = subprocess.run(
-        [sys.executable, "-m", "groundfdi.cli", "replay", str(ROOT / "replay_logs" / "banshee_nominal.tlog"),
+        [str(fresh / "bin" / "groundfdi"), "replay", str(ROOT / "replay_logs" / "banshee_nominal.tlog"),
          "--airframe", "banshee", "-q"],
         cwd=run, env=env, capture_output=True, text=True, timeout=120,
     )
