@@ -110,6 +110,8 @@ def replay(
         "aircraft": [],
         "read_stats": stats.as_dict(),
         "ignored": dict(router.ignored),
+        # heard but not diagnosed (not in the config's [aircraft], or not an aircraft type)
+        "not_diagnosed": [{"sysid": k, "mav_type": v} for k, v in sorted(router.not_diagnosed.items())],
         "warnings": list(router.warnings) + _unreadable_warning(log_path, stats),
     }
     series: dict[int, dict[str, dict[str, Any]]] = {}

@@ -77,3 +77,13 @@ def test_adopt_unknown_defaults_to_true_only_without_aircraft() -> None:
     assert named.adopts(1) and not named.adopts(42)
     assert MonitorConfig().adopts(42)
     assert not MonitorConfig(adopt_unknown=False).adopts(42)
+
+
+def test_replay_lists_a_stranger_in_the_report_and_diagnoses_only_the_named(two_frozen: Path, tmp_path: Path) -> None:
+    from groundfdi.replay import replay
+
+    res = replay(two_frozen, config=named_sys1(tmp_path))
+    rep = res.report
+    assert [a["sysid"] for a in rep["aircraft"]] == [1]
+    assert rep["not_diagnosed"] == [{"sysid": 42, "mav_type": "FIXED_WING"}]
+    assert not [e for e in res.events if e["sysid"] == 42] and frozen_raised(res.events, 1)
