@@ -29,8 +29,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from groundfdi.monitor import demo  # noqa: E402
 from groundfdi.sinks import read_jsonl  # noqa: E402
 
-EXPECTED = {(1, "airspeed_sensor"): "Banshee pitot clog", (2, "airspeed_sensor"): "Citation airspeed bias",
-            (3, "right_elevon_stuck"): "Vireo right elevon"}
+#: the demo's faults: (sysid, the alarms that report it; the first one raised counts)
+EXPECTED = {"Banshee pitot clog": (1, ("airspeed_sensor", "airspeed_inconsistent")),
+            "Citation airspeed bias": (2, ("airspeed_sensor",)),
+            "Vireo right elevon": (3, ("right_elevon_stuck",))}
 
 
 def _burn(stop: mp.Event) -> None:  # type: ignore[valid-type]
@@ -50,9 +52,9 @@ def one_run(dashboard: bool, fault_at: float, after: float, tmp: Path, k: int) -
     ev = read_jsonl(log)
     out: dict = {"raised": {}, "bias": None}
     for e in ev:
-        key = (e["sysid"], e["fault"])
-        if key in EXPECTED and e["state"] == "raised" and key not in out["raised"]:
-            out["raised"][key] = e["t"] - fault_at
+        for name, (sysid, faults) in EXPECTED.items():
+            if e["sysid"] == sysid and e["fault"] in faults and e["state"] == "raised" and name not in out["raised"]:
+                out["raised"][name] = (e["t"] - fault_at, e["fault"])
         if e["sysid"] == 2 and e["fault"] == "airspeed_sensor" and e["state"] == "raised":
             out["bias"] = e.get("estimate", {}).get("magnitude")
     mon = box[0]
@@ -82,7 +84,7 @@ def main() -> None:
                 for mode in ("headless", "dashboard"):
                     r = one_run(mode == "dashboard", a.fault_at, a.after, Path(d), k)
                     res[mode].append(r)
-                    print(mode, k, {EXPECTED[x]: round(v, 1) for x, v in r["raised"].items()}, r["frames"],
+                    print(mode, k, {x: (round(v[0], 1), v[1]) for x, v in r["raised"].items()}, r["frames"],
                           flush=True)
     finally:
         stop.set()
@@ -90,12 +92,12 @@ def main() -> None:
             b.join(2)
     lines = [f"{a.runs} runs per mode, faults at {a.fault_at:g} s, each run {a.fault_at + a.after:g} s, "
              f"{a.burners} burner processes; {time.time() - t0:.0f} s in all", "",
-             "| mode | " + " | ".join(EXPECTED.values()) + " | frames, deferred, render ms mean / max (medians) |",
+             "| mode | " + " | ".join(EXPECTED) + " | frames, deferred, render ms mean / max (medians) |",
              "|---|---|---|---|---|"]
     for mode, rs in res.items():
         cells = []
         for key in EXPECTED:
-            d = [r["raised"][key] for r in rs if key in r["raised"]]
+            d = [r["raised"][key][0] for r in rs if key in r["raised"]]
             cells.append(f"{len(d)}/{len(rs)}" + (f", {statistics.median(d):.1f} s" if d else ""))
         fr = [r["frames"] for r in rs if r["frames"]]
         frames = (f"{statistics.median(f['frames'] for f in fr):.0f}, "

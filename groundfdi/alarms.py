@@ -149,7 +149,7 @@ class PipelineAlarms:
     def _condition_cleared(self, st: AlarmState, v: Verdict, t: float, t_rel: float) -> Event:
         src = st.last or v
         return self._event(t, t_rel, CONDITION_CLEARED, src.sensor or v.sensor, "raised", "info",
-                           f"{src.fault} condition cleared; latched until acknowledged", alarm=src.fault)
+                           f"{src.fault} condition cleared: acknowledge to clear", alarm=src.fault)
 
     def notice(self, fault: str, sensor: str, severity: str, message: str, t: float, t_rel: float,
                **evidence: Any) -> Event:

@@ -18,6 +18,7 @@ from typing import Any, TextIO
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from .alarms import CONDITION_CLEARED
 from .events import Event
 
 STATUSTEXT_LEN = 50
@@ -112,8 +113,12 @@ class ConsoleSink:
     def __call__(self, ev: Event) -> None:
         style = self.STYLE.get(ev.severity, "") if ev.state == "raised" else "green"
         est = ", ".join(f"{k}={v}" for k, v in ev.to_dict()["estimate"].items())
+        label, fault = ev.state.upper(), ev.fault
+        if fault == CONDITION_CLEARED:  # a latched alarm waits for the operator: name the alarm
+            label, fault = "LATCHED", ev.evidence.get("alarm", fault)
+        msg = ev.message.removeprefix(f"{fault} ")
         self.console.print(
-            f"[{style}]{ev.state.upper():7s}[/] t={ev.t:8.1f}s sys{ev.sysid} {ev.pipeline}/{ev.fault}"
-            f" {ev.sensor}: {ev.message}" + (f" ({est})" if est else ""),
+            f"[{style}]{label:7s}[/] t={ev.t:8.1f}s sys{ev.sysid} {ev.pipeline}/{fault}"
+            f" {ev.sensor}: {msg}" + (f" ({est})" if est else ""),
             highlight=False,
         )

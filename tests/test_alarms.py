@@ -92,3 +92,21 @@ def test_stale_inputs_block_raising_and_emit_info_once():
         ev += al.update(v(True), False, "", i * 0.1, i * 0.1)
     assert [(e.fault, e.state) for e in ev] == [("inputs_stale", "cleared"), ("airspeed_sensor", "raised")]
     assert ev[1].time_boot_s >= 1.1 + 0.3 - 1e-9
+
+
+def test_the_console_line_of_a_latched_alarm_names_the_alarm() -> None:
+    from io import StringIO
+
+    from rich.console import Console
+
+    from groundfdi.sinks import ConsoleSink
+
+    con = Console(file=StringIO(), width=200)
+    sink = ConsoleSink(con)
+    al = PipelineAlarms(2, "airdata", clear_after_s=0.2, latch_critical=True)
+    for e in run(al, [True] * 3 + [False] * 5):
+        sink(e)
+    lines = con.file.getvalue().splitlines()
+    assert lines[0].startswith("RAISED ") and "airdata/airspeed_sensor" in lines[0]
+    assert lines[1].startswith("LATCHED") and "airdata/airspeed_sensor airspeed: condition cleared: acknowledge" \
+        in lines[1]
