@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -34,14 +35,15 @@ class RenderBudget:
     ahead of ingestion: while packets wait (the aircraft queues, a socket drained in a burst)
     the frame is deferred, up to ``MAX_DEFER_S``, so the screen is at worst that stale."""
 
-    def __init__(self) -> None:
+    def __init__(self, clock: Callable[[], float] = time.perf_counter) -> None:
+        self.clock = clock
         self.stats = FrameStats()
         self._cost = 0.0  # EWMA of the render time
         self._last = -math.inf
 
     def frame(self, live: Any, dash: Any, behind: bool) -> float:
         """Draw now unless ingestion is behind; returns how long to wait for the next frame."""
-        now = time.perf_counter()
+        now = self.clock()
         if behind and now - self._last < MAX_DEFER_S:
             self.stats.deferred += 1
             return DEFER_POLL_S
@@ -49,9 +51,9 @@ class RenderBudget:
         return max(REFRESH_S, self._cost / RENDER_SHARE)
 
     def draw(self, live: Any, dash: Any) -> None:
-        t0 = time.perf_counter()
+        t0 = self.clock()
         live.update(dash, refresh=True)
-        dt = time.perf_counter() - t0
+        dt = self.clock() - t0
         self._last = t0 + dt
         self._cost = dt if not self.stats.frames else self._cost + 0.2 * (dt - self._cost)
         self.stats.frames += 1
