@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from flightgen import Flight, write_flight
+from floodgen import FLOODER, junk_pool
 from test_monitor import faults, health_only_config, records, with_monitor
 
 from groundfdi.monitor.daemon import Monitor
@@ -28,59 +29,6 @@ from groundfdi.sinks import read_jsonl
 N_JUNK = 100_000
 N_JUNK_FED = 40_000  # interleaved by hand with the real flight's frames
 FLOOD_S = 0.0  # 0: one blast as fast as the loopback takes it; > 0: spread over this many seconds
-FLOODER = """
-import socket, struct, sys, time
-data = open(sys.argv[1], "rb").read()
-pool, i = [], 0
-while i < len(data):
-    n = struct.unpack_from("<H", data, i)[0]
-    pool.append(data[i + 2:i + 2 + n])
-    i += 2 + n
-port, total, spread = int(sys.argv[2]), int(sys.argv[3]), float(sys.argv[4])
-s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-t0 = time.monotonic()
-k = 0
-while k < total:
-    try:
-        s.sendto(pool[k % len(pool)], ("127.0.0.1", port))
-    except OSError:  # ENOBUFS: the loopback is full
-        time.sleep(0.0005)
-        continue
-    k += 1
-    if spread and k % 500 == 0:
-        ahead = t0 + spread * k / total - time.monotonic()
-        if ahead > 0:
-            time.sleep(ahead)
-open(sys.argv[5], "w").write(str(k))
-"""
-
-
-def junk_pool(real: list[bytes], seed: int = 7) -> list[bytes]:
-    """Random bytes, and malformed MAVLink: bad CRC, wrong length, truncated, bad
-    incompat flags, unknown message ids, MAVLink 1 garbage, a real frame with junk around."""
-    rng = random.Random(seed)
-    pool: list[bytes] = []
-    for _ in range(400):
-        pool.append(bytes(rng.getrandbits(8) for _ in range(rng.randint(1, 280))))
-    for f in rng.sample(real, 200):
-        b = bytearray(f)
-        b[rng.randrange(10, len(b))] ^= 0xFF  # corrupt payload or CRC
-        pool.append(bytes(b))
-        pool.append(bytes(f[: rng.randint(1, len(f) - 1)]))  # truncated
-        bad = bytearray(f)
-        bad[1] = (bad[1] + rng.randint(1, 50)) & 0xFF  # wrong payload length
-        pool.append(bytes(bad))
-        flags = bytearray(f)
-        flags[2] |= 0x02  # an incompat flag nobody knows
-        pool.append(bytes(flags))
-    for _ in range(100):
-        msgid = rng.randint(60_000, 0xFFFFFF)  # unknown message id, MAVLink 2
-        payload = bytes(rng.getrandbits(8) for _ in range(rng.randint(0, 40)))
-        hdr = struct.pack("<BBBBBBBHB", 0xFD, len(payload), 0, 0, 0, rng.randint(1, 255), 1, msgid & 0xFFFF,
-                          msgid >> 16)
-        pool.append(hdr + payload + b"\x00\x00")
-        pool.append(bytes([0xFE, rng.randint(0, 255)]) + bytes(rng.getrandbits(8) for _ in range(20)))
-    return pool
 
 
 def _frozen_flight_and_junk(tmp_path: Path) -> tuple[Path, list, list[bytes], Any]:
@@ -139,7 +87,7 @@ def test_junk_flood_from_another_process_on_the_loopback(tmp_path: Path) -> None
 
     asyncio.run(with_monitor(mon, body))
     c = mon.links[0].counters
-    assert int(result.read_text()) == N_JUNK
+    assert int(result.read_text().split()[0]) == N_JUNK
     real = c.by_sysid.get(1, 0)
     received_junk = c.datagrams - real
     # how much of the blast the kernel lets through depends on the machine's load; that some got
