@@ -68,8 +68,10 @@ class LinkStats:
         return {k: self.rate(k) for k in sorted(self.interval)}
 
 
-class _Recent:
-    """The last packets of one component, for duplicate detection."""
+class RecentPackets:
+    """The last packets of one component, for duplicate detection: a packet whose key (message
+    id, sequence number, payload) is among the last ``DUPLICATE_WINDOW``; for a sender that never
+    advances seq, only the previous packet again. (Also the links' check before parsing.)"""
 
     __slots__ = ("order", "seen", "last", "advancing")
 
@@ -78,6 +80,9 @@ class _Recent:
         self.seen: set[tuple[int, int, bytes]] = set()
         self.last: tuple[int, int, bytes] | None = None
         self.advancing = False  # has this sender's seq ever changed?
+
+    def seen_before(self, key: tuple[int, int, bytes]) -> bool:
+        return key in self.seen or (not self.advancing and key == self.last)
 
     def add(self, key: tuple[int, int, bytes]) -> None:
         if self.last is not None and key[1] != self.last[1]:
@@ -121,7 +126,7 @@ class Aircraft:
                 self._by_trigger[trig].append(p)
         self._ticked = [p for p in self.pipelines if getattr(p, "tick_s", 0.0) > 0]
         self._next_tick = -math.inf
-        self._recent: dict[int, _Recent] = {}
+        self._recent: dict[int, RecentPackets] = {}
         self._last_t: dict[str, float] = {}
         self._timed_seen = False
         self.t = math.nan  # latest sample time (boot clock)
@@ -148,8 +153,8 @@ class Aircraft:
         key = (hdr.msgId, hdr.seq, bytes(msg.get_payload()))
         recent = self._recent.get(hdr.srcComponent)
         if recent is None:
-            recent = self._recent[hdr.srcComponent] = _Recent()
-        if key in recent.seen or (not recent.advancing and key == recent.last):
+            recent = self._recent[hdr.srcComponent] = RecentPackets()
+        if recent.seen_before(key):
             link.duplicates += 1
             return []
         recent.add(key)

@@ -53,7 +53,7 @@ def test_junk_interleaved_with_a_real_aircraft_is_counted_and_changes_no_alarm(t
     c = link.counters
     assert c.datagrams == N_JUNK_FED + len(recs)
     assert c.messages == len(recs) and c.by_sysid.get(1, 0) == len(recs)
-    assert c.junk + c.unknown_msgid >= N_JUNK_FED  # every junk datagram counted (some hold several bad frames)
+    assert c.dropped == N_JUNK_FED  # every junk datagram counted, once
     assert sorted(mon.router.aircraft) == [1] and mon.stats.handle_errors == 0
     ref = replay(log, config=cfg).events
     assert faults([e.to_dict() for e in events]) == faults(ref) and faults(ref)
@@ -95,7 +95,7 @@ def test_junk_flood_from_another_process_on_the_loopback(tmp_path: Path) -> None
     assert received_junk > 0
     # every junk datagram the monitor got is counted as junk or an unknown message, and none
     # created an aircraft or reached a pipeline
-    assert c.junk + c.unknown_msgid >= received_junk and c.messages == real
+    assert c.dropped + c.messages == c.datagrams and c.messages == real
     assert sorted(mon.router.aircraft) == [1]
     assert 0 < real <= len(recs) and mon.stats.handle_errors == 0
     # what was alarmed was alarmed for the aircraft only (its frames dropped in the blast may

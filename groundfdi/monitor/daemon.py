@@ -40,6 +40,7 @@ from ..profile import MonitorConfig
 from ..router import Router
 from .alarm_log import DurableAlarmLog
 from .board import AlarmBoard, AlarmEntry, ack_record
+from .ingest import Admission
 from .links import Link
 from .rate_requests import RateRequester
 from .signing import load_signing_key
@@ -102,9 +103,13 @@ class Monitor:
             raise ValueError("require_signing is set but no signing key (signing_key_file) is given")
         self.router = Router(config, on_new=self._on_new)
         self.router.gcs.add(config.source_system)  # our own frames looping back are not aircraft
+        # a config that names its aircraft and adopts no stranger (sysid 0 is never named): the
+        # links drop other system ids from their header, before parsing (``ingest.Admission``)
+        self.admission = None if config.adopts(0) else Admission(
+            (int(k) for k in config.aircraft), self.router.gcs, self.router.not_diagnosed)
         self.links = [Link(u, self.dispatch, signing_key=signing_key,
                            require_signing=self.require_signing, allow_remote=allow_remote,
-                           clock=clock) for u in connect]
+                           clock=clock, admission=self.admission) for u in connect]
         outs = list(config.statustext_out if statustext_out is None else statustext_out)
         self.outputs = [UdpOut(u) for u in outs]
         self.encoder = StatusEncoder(config.source_system, config.source_component, signing_key)

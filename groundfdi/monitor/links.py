@@ -31,40 +31,18 @@ import asyncio
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from ..aircraft import RecentPackets
+from .ingest import KNOWN_MSGIDS, Admission, LinkCounters, frame_len, frame_spans, header
 from .signing import SignatureCheck, Verdict, frame_timestamp
 from .udp import Address, _UdpSocket, is_loopback, open_naming_url, parse_url
 
 #: called for every accepted message: (link, sender address, message, receive unix time)
 MessageHandler = Callable[["Link", Address, Any, float], None]
-
-
-
-@dataclass
-class LinkCounters:
-    """What a link has received and dropped."""
-
-    datagrams: int = 0
-    bytes: int = 0
-    messages: int = 0  # accepted and handed to the router
-    junk: int = 0  # bad prefix / CRC / length / torn frame
-    unknown_msgid: int = 0
-    unsigned_dropped: int = 0
-    bad_signature_dropped: int = 0
-    replayed_dropped: int = 0  # signed with our key, timestamp not newer than its stream's
-    stale_dropped: int = 0  # signed with our key, a new stream over a minute behind the link
-    sent: int = 0
-    send_errors: int = 0
-    by_sysid: dict[int, int] = field(default_factory=dict)
-
-    @property
-    def dropped(self) -> int:
-        return (self.junk + self.unsigned_dropped + self.bad_signature_dropped + self.replayed_dropped
-                + self.stale_dropped)
+__all__ = ["Link", "LinkCounters", "MessageHandler"]
 
 
 class Link:
@@ -72,7 +50,7 @@ class Link:
 
     def __init__(self, url: str, on_message: MessageHandler, *, signing_key: bytes | None = None,
                  require_signing: bool = False, allow_remote: bool = False,
-                 clock: Callable[[], float] = time.time) -> None:
+                 clock: Callable[[], float] = time.time, admission: Admission | None = None) -> None:
         self.url = url
         self.kind, self.host, self.port, self.baud = parse_url(url)
         if self.kind in ("udpin", "tcpin") and not allow_remote and not is_loopback(self.host):
@@ -84,6 +62,8 @@ class Link:
         self.parser.robust_parsing = True
         self.signature = SignatureCheck(signing_key) if signing_key is not None else None
         self.counters = LinkCounters()
+        self.admission = admission  # the system-id allow-list checked before parsing (None: all)
+        self._recent: dict[tuple[int, int], RecentPackets] = {}  # (sysid, compid) -> last packets
         self.peers: dict[int, Address] = {}  # sysid -> last address heard from (UDP)
         self.clock = clock
         self._transport: Any = None
@@ -188,35 +168,57 @@ class Link:
 
     # ------------------------------------------------------------------ receive
     def feed_datagram(self, data: bytes, addr: Address, recv_t: float) -> None:
-        """Parse one UDP datagram on its own (leftover bytes are junk)."""
+        """One UDP datagram: one frame or several whole ones, each checked from its header before
+        it is parsed and counted in one class (``ingest``); anything else is junk, counted once."""
         c = self.counters
         c.datagrams += 1
-        c.bytes += len(data)
-        start = _first_magic(data)
-        if start < 0:
-            c.junk += 1
-            return
-        if start:
-            c.junk += 1
-            data = data[start:]
-        flen = _frame_len(data)
         n = len(data)
-        if flen <= 0 or flen > n:  # bad incompat flags, or a torn frame: junk, cheaply
+        c.bytes += n
+        flen = frame_len(data, 0) if n else 0
+        if flen == n and n:  # the usual datagram: exactly one frame
+            self._frame(data, addr, recv_t)
+            return
+        spans = frame_spans(data) if 0 < flen < n else None
+        if spans is None:
             c.junk += 1
             return
-        if flen == n:  # the usual datagram: exactly one frame, decoded without the stream parser
-            try:
-                m = self.parser.decode(bytearray(data))
-            except Exception:  # bad CRC, struct errors and the like from a malformed payload
-                c.junk += 1
+        for a, b in spans:
+            self._frame(data[a:b], addr, recv_t)
+
+    def _frame(self, frame: bytes, addr: Address, recv_t: float) -> None:
+        c = self.counters
+        sysid, compid, seq, msgid, signed, payload = header(frame)
+        if self.admission is not None and not self.admission(sysid, msgid, recv_t):
+            c.foreign += 1
+            return
+        if self.require_signing and not signed:
+            c.unsigned_dropped += 1
+            return
+        if msgid not in KNOWN_MSGIDS:
+            c.unknown_msgid += 1
+            return
+        recent = None
+        if not (signed and self.signature is not None):
+            key = (msgid, seq, payload)
+            recent = self._recent.get((sysid, compid))
+            if recent is None:
+                recent = self._recent[(sysid, compid)] = RecentPackets()
+            if recent.seen_before(key):
+                c.duplicate += 1
                 return
-            self._deliver(m, addr, recv_t)
+        try:
+            m = self.parser.decode(bytearray(frame))
+        except Exception:  # bad CRC, struct errors and the like from a malformed payload
+            c.bad_crc += 1
             return
-        self._parse(data, addr, recv_t)
-        p = self.parser
-        if len(p.buf) - p.buf_index:
-            c.junk += 1
-            _reset_parser(p)
+        if m is None or m.get_type() == "BAD_DATA":
+            c.bad_crc += 1
+            return
+        if signed and self.signature is not None and not self._verified(m, frame, sysid, compid):
+            return
+        if recent is not None:
+            recent.add(key)
+        self._deliver(m, addr, recv_t)
 
     def feed_stream(self, data: bytes, recv_t: float) -> None:
         """Parse a chunk of a byte stream (TCP, serial): frames may span chunks."""
@@ -235,19 +237,20 @@ class Link:
         if not msgs:
             return
         for m in msgs:
-            self._deliver(m, addr, recv_t)
+            if self._accept_parsed(m, recv_t):
+                self._deliver(m, addr, recv_t)
 
     def _deliver(self, m: Any, addr: Address, recv_t: float) -> None:
-        if self._accept(m):
-            sysid = m.get_srcSystem()
-            c = self.counters
-            c.messages += 1
-            c.by_sysid[sysid] = c.by_sysid.get(sysid, 0) + 1
-            if addr is not None:
-                self.peers[sysid] = addr
-            self.on_message(self, addr, m, recv_t)
+        sysid = m.get_srcSystem()
+        c = self.counters
+        c.messages += 1
+        c.by_sysid[sysid] = c.by_sysid.get(sysid, 0) + 1
+        if addr is not None:
+            self.peers[sysid] = addr
+        self.on_message(self, addr, m, recv_t)
 
-    def _accept(self, m: Any) -> bool:
+    def _accept_parsed(self, m: Any, recv_t: float) -> bool:
+        """The checks of ``_frame`` for a message the stream parser already decoded."""
         c = self.counters
         mtype = m.get_type()
         if mtype == "BAD_DATA":
@@ -256,19 +259,26 @@ class Link:
         if mtype.startswith("UNKNOWN"):
             c.unknown_msgid += 1
             return False
-        if self.signature is None:
-            return True
         buf = m.get_msgbuf()
-        if not _is_signed(buf):
-            if self.require_signing:
-                c.unsigned_dropped += 1
-                return False
-            return True
-        verdict = self.signature.check(buf, m.get_srcSystem(), m.get_srcComponent())
+        sysid, compid = m.get_srcSystem(), m.get_srcComponent()
+        if self.admission is not None and not self.admission(sysid, m.get_msgId(), recv_t):
+            c.foreign += 1
+            return False
+        signed = _is_signed(buf)
+        if self.require_signing and not signed:
+            c.unsigned_dropped += 1
+            return False
+        return not (signed and self.signature is not None) or self._verified(m, buf, sysid, compid)
+
+    def _verified(self, m: Any, buf: Any, sysid: int, compid: int) -> bool:
+        """A signed frame through ``SignatureCheck`` (signature first, then its stream's timestamp)."""
+        assert self.signature is not None
+        verdict = self.signature.check(buf, sysid, compid)
         if verdict is Verdict.OK:
             m._signed = True  # pymavlink decoded without the key; the check above is ours
             m._link_id = frame_timestamp(buf)[0]
             return True
+        c = self.counters
         if verdict is Verdict.BAD_SIGNATURE:
             c.bad_signature_dropped += 1
         elif verdict is Verdict.REPLAYED:
@@ -316,29 +326,6 @@ class Link:
         if self.local_address and self.kind in ("udpin", "tcpin"):
             return f"{self.kind}:{self.local_address[0]}:{self.local_address[1]}"
         return self.url
-
-
-def _first_magic(data: bytes) -> int:
-    a = data.find(b"\xfd")
-    b = data.find(b"\xfe")
-    if a < 0:
-        return b
-    if b < 0:
-        return a
-    return min(a, b)
-
-
-def _frame_len(data: bytes) -> int:
-    """Length of the frame at the start of ``data`` from its header (0: not a frame)."""
-    n = len(data)
-    if data[0] == 0xFD:
-        if n < 3 or data[2] & ~mavlink2.MAVLINK_IFLAG_SIGNED:
-            return 0
-        return 12 + data[1] + (mavlink2.MAVLINK_SIGNATURE_BLOCK_LEN if data[2] & mavlink2.MAVLINK_IFLAG_SIGNED
-                               else 0)
-    if n < 2:
-        return 0
-    return 8 + data[1]
 
 
 def _is_signed(buf: Any) -> bool:

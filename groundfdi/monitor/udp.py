@@ -16,7 +16,11 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:
     from .links import Link
 
-UDP_RCVBUF = 4 << 20  # bytes asked for (the kernel caps it at net.core.rmem_max)
+#: receive buffer asked for: a second of the heaviest flood measured (``benchmarks/monitor_flood.py``:
+#: ~190 000 datagrams/s from one process, ~1 kB of kernel memory each on the loopback) or minutes
+#: of a 50 Hz fleet catching up. Linux caps it at net.core.rmem_max and reports twice what it
+#: keeps; ``_UdpSocket.rcvbuf`` is what it granted.
+UDP_RCVBUF = 64 << 20
 _SO_TIMESTAMPNS = 35  # Linux SO_TIMESTAMPNS(_OLD) == SCM_TIMESTAMPNS; Python does not export it
 _TIMESPEC = struct.Struct("@qq")
 _CMSG_SPACE = socket.CMSG_SPACE(_TIMESPEC.size)
@@ -40,6 +44,8 @@ class _UdpSocket:
         self.sock.setblocking(False)
         with contextlib.suppress(OSError):  # room for bursts (a radio catching up, a flood)
             self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, UDP_RCVBUF)
+        #: bytes of receive buffer the kernel granted (Linux: twice what it keeps for data)
+        self.rcvbuf = self.sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF)
         try:
             self.sock.bind(local)
         except OSError:
@@ -84,7 +90,7 @@ class _UdpSocket:
             try:
                 link.feed_datagram(data, addr, t)
             except Exception:  # a bug downstream must not stop the link reading
-                link.counters.junk += 1
+                link.counters.reader_errors += 1
 
     def sendto(self, data: bytes, addr: Address = None) -> None:
         try:
