@@ -27,6 +27,7 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 #: a stranger's frames let through to the router per second, HEARTBEATs and others each (so it
@@ -76,7 +77,8 @@ class LinkCounters:
 
 def frame_len(data: bytes | bytearray, i: int) -> int:
     """Length of the frame whose header starts at ``data[i]``; 0 if there is none (no magic byte,
-    a header cut short, MAVLink 2 incompat flags other than signed)."""
+    a header cut short, MAVLink 2 incompat flags other than signed). ``prefilter`` is the same
+    rule on a batch."""
     m = data[i]
     if m == 0xFD:
         if len(data) - i < _V2_HEADER or data[i + 2] & ~mavlink2.MAVLINK_IFLAG_SIGNED:
@@ -122,6 +124,17 @@ class Admission:
         self.decided = decided
         self._next_heartbeat = [-math.inf] * 256
         self._next_other = [-math.inf] * 256
+        self._table = np.zeros(256, dtype=bool)
+        self._table_n = 0
+
+    def decided_table(self) -> np.ndarray:
+        """``decided`` as a 256-entry mask (for ``prefilter``)."""
+        if len(self.decided) != self._table_n:
+            self._table[:] = False
+            self._table[[s for s in self.decided if 0 <= s < 256 and s not in self.allowed
+                         and s not in self.ground]] = True
+            self._table_n = len(self.decided)
+        return self._table
 
     def __call__(self, sysid: int, msgid: int, t: float) -> bool:
         if sysid in self.allowed or sysid in self.ground:
@@ -133,3 +146,22 @@ class Admission:
             return False
         nxt[sysid] = t + STRANGER_SAMPLE_S
         return True
+
+
+_NO_STRANGERS = np.zeros(256, dtype=bool)
+
+
+def prefilter(heads: np.ndarray, lens: np.ndarray, decided: np.ndarray | None) -> tuple[np.ndarray, int, int]:
+    """``frame_len`` and the sure part of ``Admission`` on a batch of datagrams: ``heads`` their
+    first ten bytes (k x 10 uint8), ``lens`` their lengths, ``decided`` a mask of the system ids
+    already listed as not diagnosed (None: no allow-list). Returns (the indices to check one by
+    one, how many are junk, how many are foreign)."""
+    m, plen, flags = heads[:, 0], heads[:, 1].astype(np.int64), heads[:, 2]
+    v2 = (m == 0xFD) & (lens >= _V2_HEADER) & ((flags & ~np.uint8(mavlink2.MAVLINK_IFLAG_SIGNED)) == 0)
+    v1 = (m == 0xFE) & (lens >= _V1_HEADER)
+    flen = np.where(v2, 12 + plen + 13 * flags.astype(np.int64), np.where(v1, 8 + plen, 0))
+    framed = (v2 | v1) & (flen <= lens)
+    sysid = np.where(v2, heads[:, 5], heads[:, 3])
+    foreign = framed & (flen == lens) & (decided if decided is not None else _NO_STRANGERS)[sysid]
+    rest = framed & ~foreign
+    return np.flatnonzero(rest), int(len(lens) - np.count_nonzero(framed)), int(np.count_nonzero(foreign))

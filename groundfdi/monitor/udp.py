@@ -13,6 +13,9 @@ import time
 from collections.abc import Awaitable, Callable
 from typing import TYPE_CHECKING, Any
 
+from .ingest import prefilter
+from .mmsg import MmsgReader
+
 if TYPE_CHECKING:
     from .links import Link
 
@@ -59,7 +62,39 @@ class _UdpSocket:
             with contextlib.suppress(OSError):
                 self.sock.setsockopt(socket.SOL_SOCKET, _SO_TIMESTAMPNS, 1)
                 self.kernel_ts = True
-        loop.add_reader(self.sock.fileno(), self._drain)
+        self.batch = MmsgReader(self.sock.fileno()) if MmsgReader.available() else None
+        loop.add_reader(self.sock.fileno(), self._drain_batch if self.batch is not None else self._drain)
+
+    def _drain_batch(self) -> None:
+        """One ``recvmmsg`` of up to ``mmsg.BATCH`` datagrams; the header checks on the whole
+        batch (``ingest.prefilter``), then the datagrams that may hold an admitted frame one by one."""
+        link = self.link
+        r = self.batch
+        assert r is not None
+        try:
+            k = r.receive()
+        except OSError:  # ICMP port unreachable from a udpout peer that is not up yet
+            link.counters.send_errors += 1
+            return
+        if not k:
+            return
+        link.burst = k > BURST  # the loop is behind: queue for the aircraft workers
+        lens = r.lengths(k)
+        now = link.clock()
+        ts = r.times(k, now).tolist() if self.kernel_ts else None
+        adm = link.admission
+        idx, junk, foreign = prefilter(r.bytes2d[:k, :10], lens, adm.decided_table() if adm is not None else None)
+        c = link.counters
+        c.datagrams += k - len(idx)
+        c.bytes += int(lens.sum() - lens[idx].sum())
+        c.junk += junk
+        c.foreign += foreign
+        n = lens.tolist()
+        for i in idx.tolist():
+            try:
+                link.feed_datagram(r.datagram(i, n[i]), r.address(i), ts[i] if ts is not None else now)
+            except Exception:  # a bug downstream must not stop the link reading
+                c.reader_errors += 1
 
     def _drain(self) -> None:
         link = self.link
