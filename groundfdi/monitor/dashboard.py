@@ -63,6 +63,10 @@ class Dashboard:
         top: list[Any] = [self._header(now, width), self._banner()]
         if mon.warnings:
             top.append(Text(f"warning: {mon.warnings[-1]}", style="yellow", no_wrap=True, overflow="ellipsis"))
+        for lk in mon.links:  # what each link dropped, by class (``ingest``), once it dropped anything
+            if lk.counters.dropped:
+                top.append(Text(f"{lk.describe()}: {lk.counters.summary()}", style="yellow", no_wrap=True,
+                                overflow="ellipsis"))
         footer = Text("[a] acknowledge all  [1-9] acknowledge one  [q] quit", style="dim", no_wrap=True,
                       overflow="ellipsis")
         opts = options.update(width=width, height=None)
