@@ -64,7 +64,7 @@ def trial(recs: list[tuple[float, bytes]], pool: list[bytes] | None, tmp: Path, 
     async def main() -> None:
         await mon.start()
         port = mon.links[0].local_address[1]
-        out["rcvbuf"] = getattr(mon.links[0]._transport, "rcvbuf", 0)
+        out["rcvbuf"] = mon.links[0].rcvbuf
         sampler = asyncio.create_task(sample_rss())
         flood = None
         stop_file, result = tmp / f"stop-{tag}", tmp / f"flood-{tag}.txt"

@@ -322,6 +322,11 @@ class Link:
         self.counters.sent += n
         return n
 
+    @property
+    def rcvbuf(self) -> int:
+        """Bytes of receive buffer the kernel granted (UDP links; 0 for others)."""
+        return int(getattr(self._transport, "rcvbuf", 0))
+
     def describe(self) -> str:
         if self.local_address and self.kind in ("udpin", "tcpin"):
             return f"{self.kind}:{self.local_address[0]}:{self.local_address[1]}"

@@ -10,6 +10,20 @@ from typing import Any
 
 from rich.console import Console
 
+STATUS_S = 10.0  # headless: how often a link's drop counters are printed, when they changed
+
+
+async def _status_lines(mon: Any, console: Console) -> None:
+    """Headless: one line per link whose drops changed in the last ``STATUS_S``."""
+    last: dict[int, int] = {}
+    while True:
+        await asyncio.sleep(STATUS_S)
+        for i, lk in enumerate(mon.links):
+            c = lk.counters
+            if c.dropped != last.get(i, 0):
+                console.print(f"{lk.describe()}: {c.summary()}", highlight=False)
+            last[i] = c.dropped
+
 
 def load_config(path: str | None) -> Any:
     from ..profile import MonitorConfig, ProfileError, find_config, load_monitor_config
@@ -44,6 +58,10 @@ async def run_monitor(mon: Any, dashboard: bool, duration: float | None, console
                           for l in mon.links)
         console.print(f"groundfdi monitor: {links}; "
                       f"alarm log {mon.log.path if mon.log else '(none)'}", highlight=False)
+        for lk in mon.links:
+            if lk.rcvbuf:
+                console.print(f"{lk.describe()}: receive buffer {lk.rcvbuf / 2**20:.1f} MiB granted by the kernel",
+                              highlight=False)
         mon.on_new_aircraft(lambda ac: console.print(
             f"sys{ac.sysid}: new aircraft, profile {ac.profile.name}", highlight=False))
     try:
@@ -52,7 +70,11 @@ async def run_monitor(mon: Any, dashboard: bool, duration: float | None, console
 
             await run_dashboard(mon, stop, duration)
         else:
-            await mon.run(stop, duration)
+            status = asyncio.create_task(_status_lines(mon, console))
+            try:
+                await mon.run(stop, duration)
+            finally:
+                status.cancel()
     finally:
         await mon.stop()
         if extra is not None:
@@ -64,4 +86,6 @@ async def run_monitor(mon: Any, dashboard: bool, duration: float | None, console
         s = mon.stats
         console.print(f"stopped: {s.processed} messages, {len(mon.router.aircraft)} aircraft, "
                       f"{s.statustext_sent} STATUSTEXT sent", highlight=False)
+        for lk in mon.links:
+            console.print(f"  {lk.describe()}: {lk.counters.summary()}", highlight=False)
     return 130 if interrupted else 0
