@@ -27,6 +27,10 @@ def add_commands(sub: Any) -> None:
     m.add_argument("--request-rates", action="store_true", default=None,
                    help="ask each aircraft for the message rates its pipelines need (SET_MESSAGE_INTERVAL, "
                         "else REQUEST_DATA_STREAM; also the config's request_rates)")
+    m.add_argument("--record", metavar="PATH",
+                   help="write a .tlog of every packet accepted, at its reception time (default: next to the "
+                        "alarm log, ALARMLOG-YYYYmmdd-HHMMSS.tlog)")
+    m.add_argument("--no-record", action="store_true", help="do not write the .tlog")
     m.add_argument("--duration", type=float, help="stop after this many seconds (scripts, tests)")
     m.set_defaults(fn=cmd_monitor)
 
@@ -39,20 +43,24 @@ def add_commands(sub: Any) -> None:
                                         "$XDG_STATE_HOME/groundfdi or ~/.local/state/groundfdi)")
     d.add_argument("--statustext-out", action="append", metavar="URL",
                    help="also send STATUSTEXT to a ground station here: udpout:HOST:PORT")
+    d.add_argument("--record", metavar="PATH", help="write a .tlog of every packet the monitor accepted")
     d.add_argument("--duration", type=float, help="stop after this many seconds")
     d.set_defaults(fn=cmd_demo)
 
 
 def cmd_monitor(a: argparse.Namespace) -> int:
     from .daemon import Monitor
+    from .record import default_record_path
     from .terminal import load_config, run_monitor
 
     cfg = load_config(a.config)
     connect = a.connect or [DEFAULT_CONNECT]
     out = Console() if a.no_dashboard else Console(stderr=True)
+    alarm_log = a.alarm_log if a.alarm_log is not None else cfg.alarm_log
+    record = None if a.no_record else a.record or (default_record_path(alarm_log) if alarm_log else None)
     mon = Monitor(cfg, connect, a.statustext_out if a.statustext_out else None, a.alarm_log,
                   allow_remote=a.allow_remote, sinks=_headless_sinks(out) if a.no_dashboard else (),
-                  request_rates=a.request_rates)
+                  request_rates=a.request_rates, record=record)
     try:
         return asyncio.run(run_monitor(mon, dashboard=not a.no_dashboard, duration=a.duration, console=out))
     except OSError as e:  # a port in use, a serial device that is not there
@@ -71,4 +79,5 @@ def cmd_demo(a: argparse.Namespace) -> int:
 
     return asyncio.run(run_demo(port=a.port, fault_at=a.fault_at, speed=a.speed,
                                 dashboard=not a.no_dashboard, alarm_log=a.alarm_log,
-                                statustext_out=a.statustext_out or [], duration=a.duration))
+                                statustext_out=a.statustext_out or [], duration=a.duration,
+                                record=a.record))

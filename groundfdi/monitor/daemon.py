@@ -43,11 +43,15 @@ from .board import AlarmBoard, AlarmEntry, ack_record
 from .ingest import Admission
 from .links import Link
 from .rate_requests import RateRequester
+from .record import TlogRecorder
 from .signing import load_signing_key
 from .statustext_out import StatusEncoder, should_send
 from .udp import UdpOut
 
 QUEUE_MAX = 50_000  # messages waiting per aircraft before new ones are dropped (and counted)
+#: messages an aircraft's worker handles before the readers and the other aircraft get a turn
+#: (a few ms of pipeline work, so the sockets are drained before a flood fills them)
+WORKER_BATCH = 64
 HOUSEKEEPING_S = 0.25
 HEARTBEAT_S = 1.0
 
@@ -91,6 +95,7 @@ class Monitor:
         fsync: bool = True,
         measure: bool = False,
         request_rates: bool | None = None,
+        record: str | Path | None = None,
     ) -> None:
         self.config = config
         self.clock = clock
@@ -115,6 +120,8 @@ class Monitor:
         self.encoder = StatusEncoder(config.source_system, config.source_component, signing_key)
         path = alarm_log if alarm_log is not None else config.alarm_log
         self.log = DurableAlarmLog(path, fsync) if path else None
+        #: the .tlog of every packet the links accepted, at its reception time (``record``)
+        self.recorder = TlogRecorder(record) if record else None
         self.board = AlarmBoard()
         self.sinks = list(sinks)
         self.stats = MonitorStats()
@@ -185,6 +192,8 @@ class Monitor:
         if self.log is not None:
             self.log.close()
             self.log = None
+        if self.recorder is not None:
+            self.recorder.close()
 
     def on_new_aircraft(self, fn: Callable[[Aircraft], None]) -> None:
         self._new_callbacks.append(fn)
@@ -193,6 +202,8 @@ class Monitor:
     def dispatch(self, link: Link | None, addr: Any, msg: Any, recv_t: float) -> None:
         """A message accepted by a link: queue it for its aircraft's worker, or (a new
         system id, or no workers running) route it at once."""
+        if self.recorder is not None:
+            self.recorder.write(recv_t, msg.get_msgbuf())
         sysid = msg.get_srcSystem()
         q = self._queues.get(sysid)
         if q is not None:
@@ -279,7 +290,7 @@ class Monitor:
             if n > stats.max_backlog:
                 stats.max_backlog = n
             batch = [item]
-            for _ in range(min(n, 255)):
+            for _ in range(min(n, WORKER_BATCH - 1)):
                 batch.append(q.get_nowait())
             for msg, recv_t in batch:
                 handle(ac, msg, recv_t)
@@ -352,6 +363,8 @@ class Monitor:
         fsync follows off the loop (``alarm_log``).
         """
         unix = self.clock()
+        if self.recorder is not None:  # the packets behind an alarm are on disk before it is
+            self.recorder.flush()
         if self.log is not None:
             self.log.write_events(events, unix)
         self._release(events, recv_t, unix)

@@ -174,7 +174,8 @@ def demo_alarm_log() -> Path:
 async def run_demo(port: int = 0, fault_at: float = 60.0, speed: float = 1.0, dashboard: bool = True,
                    alarm_log: str | None = None,
                    statustext_out: list[str] | None = None, duration: float | None = None,
-                   config: Any = None, on_monitor: Callable[[Any], None] | None = None) -> int:
+                   config: Any = None, on_monitor: Callable[[Any], None] | None = None,
+                   record: str | None = None) -> int:
     """Run the demo until Ctrl-C / ``q`` / ``duration``; ``on_monitor`` gets the monitor
     (tests look at it afterwards)."""
     from rich.console import Console
@@ -189,7 +190,7 @@ async def run_demo(port: int = 0, fault_at: float = 60.0, speed: float = 1.0, da
         alarm_log = str(demo_alarm_log())
     console = Console() if not dashboard else Console(stderr=True)
     sinks = [ConsoleSink(console)] if not dashboard else []
-    mon = Monitor(cfg, [f"udpin:127.0.0.1:{port}"], statustext_out or [], alarm_log, sinks=sinks)
+    mon = Monitor(cfg, [f"udpin:127.0.0.1:{port}"], statustext_out or [], alarm_log, sinks=sinks, record=record)
     if on_monitor is not None:
         on_monitor(mon)
     streamers: list[UdpStreamer] = []

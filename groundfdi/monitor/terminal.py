@@ -57,7 +57,8 @@ async def run_monitor(mon: Any, dashboard: bool, duration: float | None, console
         links = ", ".join(("listening on " if l.kind in ("udpin", "tcpin") else "connected to ") + l.describe()
                           for l in mon.links)
         console.print(f"groundfdi monitor: {links}; "
-                      f"alarm log {mon.log.path if mon.log else '(none)'}", highlight=False)
+                      f"alarm log {mon.log.path if mon.log else '(none)'}"
+                      + (f"; recording {mon.recorder.path}" if mon.recorder else ""), highlight=False)
         for lk in mon.links:
             if lk.rcvbuf:
                 console.print(f"{lk.describe()}: receive buffer {lk.rcvbuf / 2**20:.1f} MiB granted by the kernel",

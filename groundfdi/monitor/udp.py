@@ -19,9 +19,10 @@ from .mmsg import MmsgReader
 if TYPE_CHECKING:
     from .links import Link
 
-#: receive buffer asked for: a second of the heaviest flood measured (``benchmarks/monitor_flood.py``:
-#: ~190 000 datagrams/s from one process, ~1 kB of kernel memory each on the loopback) or minutes
-#: of a 50 Hz fleet catching up. Linux caps it at net.core.rmem_max and reports twice what it
+#: receive buffer asked for: about half a second of the heaviest flood measured on the loopback
+#: (``benchmarks/monitor_flood.py``: ~150 000 datagrams/s from one process; a small datagram
+#: takes ~830 bytes of buffer), or minutes of a 50 Hz fleet catching up. Linux caps SO_RCVBUF at
+#: net.core.rmem_max (SO_RCVBUFFORCE goes beyond with CAP_NET_ADMIN) and reports twice what it
 #: keeps; ``_UdpSocket.rcvbuf`` is what it granted.
 UDP_RCVBUF = 64 << 20
 _SO_TIMESTAMPNS = 35  # Linux SO_TIMESTAMPNS(_OLD) == SCM_TIMESTAMPNS; Python does not export it
@@ -29,6 +30,10 @@ _TIMESPEC = struct.Struct("@qq")
 _CMSG_SPACE = socket.CMSG_SPACE(_TIMESPEC.size)
 
 DRAIN_MAX = 1024  # datagrams read per wake-up of a UDP link before the loop runs other work
+#: recvmmsg batches per wake-up (``_drain_batch``): the socket is emptied before the pipelines
+#: run, so a flood is dropped here in bulk and not by the kernel along with the aircraft's packets
+DRAIN_BATCHES = 16
+_SO_RCVBUFFORCE = 33  # Linux
 BURST = 8  # datagrams waiting in one wake-up that make it a burst (see ``Link.burst``)
 Address = Any  # a (host, port) tuple for UDP, None for stream links
 
@@ -47,6 +52,9 @@ class _UdpSocket:
         self.sock.setblocking(False)
         with contextlib.suppress(OSError):  # room for bursts (a radio catching up, a flood)
             self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, UDP_RCVBUF)
+        if self.sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF) < UDP_RCVBUF:
+            with contextlib.suppress(OSError):  # beyond rmem_max: only with CAP_NET_ADMIN
+                self.sock.setsockopt(socket.SOL_SOCKET, _SO_RCVBUFFORCE, UDP_RCVBUF)
         #: bytes of receive buffer the kernel granted (Linux: twice what it keeps for data)
         self.rcvbuf = self.sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF)
         try:
@@ -66,8 +74,15 @@ class _UdpSocket:
         loop.add_reader(self.sock.fileno(), self._drain_batch if self.batch is not None else self._drain)
 
     def _drain_batch(self) -> None:
-        """One ``recvmmsg`` of up to ``mmsg.BATCH`` datagrams; the header checks on the whole
-        batch (``ingest.prefilter``), then the datagrams that may hold an admitted frame one by one."""
+        """``recvmmsg`` batches of up to ``mmsg.BATCH`` datagrams until the socket is empty (at
+        most ``DRAIN_BATCHES``); per batch the header checks on the whole batch at once
+        (``ingest.prefilter``), then the datagrams that may hold an admitted frame one by one."""
+        assert self.batch is not None
+        for _ in range(DRAIN_BATCHES):
+            if self._one_batch() < self.batch.n:
+                return
+
+    def _one_batch(self) -> int:
         link = self.link
         r = self.batch
         assert r is not None
@@ -75,9 +90,9 @@ class _UdpSocket:
             k = r.receive()
         except OSError:  # ICMP port unreachable from a udpout peer that is not up yet
             link.counters.send_errors += 1
-            return
+            return 0
         if not k:
-            return
+            return 0
         link.burst = k > BURST  # the loop is behind: queue for the aircraft workers
         lens = r.lengths(k)
         now = link.clock()
@@ -95,6 +110,7 @@ class _UdpSocket:
                 link.feed_datagram(r.datagram(i, n[i]), r.address(i), ts[i] if ts is not None else now)
             except Exception:  # a bug downstream must not stop the link reading
                 c.reader_errors += 1
+        return k
 
     def _drain(self) -> None:
         link = self.link
