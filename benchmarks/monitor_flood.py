@@ -73,6 +73,7 @@ def trial(recs: list[tuple[float, bytes]], pool: list[bytes] | None, tmp: Path, 
             pool_file.write_bytes(b"".join(struct.pack("<H", len(j)) + j for j in pool))
             flood = await asyncio.create_subprocess_exec(sys.executable, "-c", FLOODER, str(pool_file), str(port),
                                                          "0", "0", str(result), str(stop_file))
+        cpu0, wall0 = time.process_time(), time.monotonic()
         proc = await asyncio.create_subprocess_exec(sys.executable, "-c", SENDER, str(fleet_path), str(port), "-1",
                                                     stdout=asyncio.subprocess.PIPE)
         line = await proc.stdout.readline()  # type: ignore[union-attr]
@@ -83,6 +84,7 @@ def trial(recs: list[tuple[float, bytes]], pool: list[bytes] | None, tmp: Path, 
             k, secs = result.read_text().split()
             out["flood_sent"], out["flood_rate"] = int(k), int(k) / float(secs)
         await asyncio.sleep(DRAIN_S)
+        out["cpu"] = (time.process_time() - cpu0) / (time.monotonic() - wall0)
         sampler.cancel()
         out["aircraft_sent"] = int(line.split()[0])
         await mon.stop()
@@ -147,14 +149,14 @@ def main() -> int:
         f"sysids 42/77/201), sent in a loop by one process; {time.time() - t0:.0f} s in all."
         + (f" Code: {a.label}." if a.label else ""),
         "",
-        "| run | flood sent [datagrams/s] | received | kernel dropped | aircraft packets handled | "
+        "| run | flood sent [datagrams/s] | received | kernel dropped | monitor CPU | aircraft packets handled | "
         "link counters | RSS first / last fifth / max [MB] | alarms against the baseline |",
-        "|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in runs:
         ctr = ", ".join(f"{k} {v}" for k, v in r["counters"].items())
         lines.append(
-            f"| {r['run']} | {r['flood_rate']:.0f} | {r['received']} | {r['kernel_dropped']} | "
+            f"| {r['run']} | {r['flood_rate']:.0f} | {r['received']} | {r['kernel_dropped']} | {r['cpu']:.0%} | "
             f"{r['handled']} of {r['aircraft_sent']} ({r['processed']:.1%}) | {ctr} | {r['rss_first']:.0f} / "
             f"{r['rss_last']:.0f} / {r['rss_max']:.0f} | "
             + ("(the baseline: " + ", ".join(f"sys{k[0]} {k[1]}/{k[2]} at {v:.1f} s" for k, v in ref.items()) + ")"

@@ -83,3 +83,48 @@ def foreign_frames(real: list[bytes], sysids: tuple[int, ...] = (42, 77, 201), n
         m = rd.decode(bytearray(f))
         out.append(bytes(m.pack(writers[rng.choice(sysids)])))
     return out
+
+
+def labelled_flood(real: list[bytes], stranger: int = 42, seed: int = 9) -> list[tuple[str, bytes]]:
+    """Datagrams whose class is known by construction (the ``LinkCounters`` field each must land
+    in on a link whose config names the system id of ``real`` and not ``stranger``): junk (random
+    bytes not starting with a magic byte, truncated frames, wrong lengths, unknown incompat flags,
+    MAVLink 1 garbage), bad CRC (a payload byte flipped), unknown message ids of the named system,
+    and valid frames of ``stranger`` (foreign once the router has listed it)."""
+    from groundfdi.monitor.ingest import KNOWN_MSGIDS
+
+    rng = random.Random(seed)
+    out: list[tuple[str, bytes]] = []
+    for _ in range(300):
+        b = bytearray(rng.getrandbits(8) for _ in range(rng.randint(1, 280)))
+        b[0] = rng.choice([x for x in range(256) if x not in (0xFD, 0xFE)])
+        out.append(("junk", bytes(b)))
+    v2 = [f for f in real if f[0] == 0xFD and 0 < f[1] < 200 and not f[2]]
+    for f in rng.sample(v2, 150):
+        out.append(("junk", f[: rng.randint(1, len(f) - 1)]))
+        bad = bytearray(f)
+        bad[1] = (bad[1] + rng.randint(1, 50)) & 0xFF
+        out.append(("junk", bytes(bad)))
+        flags = bytearray(f)
+        flags[2] |= 0x02
+        out.append(("junk", bytes(flags)))
+        crc = bytearray(f)
+        crc[10 + rng.randrange(f[1])] ^= 1 << rng.randrange(8)
+        out.append(("bad_crc", bytes(crc)))
+    sysid = real[0][5]
+    for _ in range(60):
+        msgid = rng.randint(0x800000, 0xFFFFFF)
+        assert msgid not in KNOWN_MSGIDS
+        payload = bytes(rng.getrandbits(8) for _ in range(rng.randint(1, 40)))
+        hdr = struct.pack("<BBBBBBBHB", 0xFD, len(payload), 0, 0, 0, sysid, 1, msgid & 0xFFFF, msgid >> 16)
+        out.append(("unknown_msgid", hdr + payload + b"\x00\x00"))
+        n = rng.choice([x for x in range(256) if 8 + x != 22])
+        out.append(("junk", bytes([0xFE, n]) + bytes(rng.getrandbits(8) for _ in range(20))))
+    out += [("foreign", f) for f in foreign_frames(real, sysids=(stranger,), n=150, seed=seed)]
+    return out
+
+
+def stranger_heartbeat(stranger: int = 42) -> bytes:
+    """A fixed-wing HEARTBEAT of ``stranger``: the router lists it at once (not diagnosed)."""
+    mav = mavlink2.MAVLink(None, srcSystem=stranger, srcComponent=1)
+    return bytes(mavlink2.MAVLink_heartbeat_message(1, 3, 0, 0, 4, 3).pack(mav))

@@ -1,33 +1,39 @@
 """A flood of random junk and malformed MAVLink on the monitor's UDP port, interleaved with
-a real aircraft: no crash, the aircraft's alarms unchanged, the junk counted.
+a real aircraft: no crash, the aircraft's alarms unchanged, each datagram counted once in its class.
 
-Two tests: the datagrams fed to the link by hand, interleaved in a fixed order (every count is
-exact and the alarms are those of the clean replay, however fast the machine); and a real blast
-from another process on the loopback, where the kernel drops what the monitor cannot take, so
-only what the code guarantees is asserted (no crash, no aircraft made of junk, every datagram
-received classified), never how much got through."""
+What is asserted never depends on the machine's load: the datagrams are fed to the link by hand,
+or sent over the loopback in lock-step with the monitor (each chunk counted before the next is
+sent, so the kernel never drops one), both with every class count exact and the alarms those of
+the clean replay; and a blast from another process, where the kernel drops what the monitor
+cannot take, asserts only what the code guarantees (every datagram received classified once, no
+aircraft made of junk), and prints, never asserts, how much got through."""
 
 from __future__ import annotations
 
 import asyncio
 import random
+import socket
 import struct
 import subprocess
 import sys
+import time
+from collections import Counter
 from pathlib import Path
 from typing import Any
 
 from flightgen import Flight, write_flight
-from floodgen import FLOODER, junk_pool
+from floodgen import FLOODER, junk_pool, labelled_flood, stranger_heartbeat
 from test_monitor import faults, health_only_config, records, with_monitor
 
 from groundfdi.monitor.daemon import Monitor
 from groundfdi.monitor.demo import UdpStreamer
+from groundfdi.monitor.ingest import DROP_CLASSES, LinkCounters
 from groundfdi.replay import replay
 from groundfdi.sinks import read_jsonl
 
 N_JUNK = 100_000
-N_JUNK_FED = 40_000  # interleaved by hand with the real flight's frames
+N_JUNK_FED = 40_000  # interleaved with the real flight's frames
+CHUNK = 500  # datagrams sent before waiting for the monitor to count them (lock-step)
 FLOOD_S = 0.0  # 0: one blast as fast as the loopback takes it; > 0: spread over this many seconds
 
 
@@ -39,22 +45,85 @@ def _frozen_flight_and_junk(tmp_path: Path) -> tuple[Path, list, list[bytes], An
     return log, recs, junk_pool([b for _t, b in recs]), health_only_config(tmp_path)
 
 
+def labelled_stream(recs: list[tuple[float, bytes]], n_flood: int, seed: int = 3
+                    ) -> tuple[list[tuple[float, bytes]], Counter[str]]:
+    """The flight's frames, each followed by a copy every tenth (a duplicate) and preceded by its
+    share of ``n_flood`` datagrams of ``labelled_flood``; first a HEARTBEAT of the stranger 42.
+    (record time, datagram) in sending order, and how many of each counter class were sent."""
+    pool = labelled_flood([b for _t, b in recs])
+    rng = random.Random(seed)
+    out = [(recs[0][0], stranger_heartbeat(42))]
+    sent: Counter[str] = Counter(messages=1)
+    per_frame, extra = divmod(n_flood, len(recs))
+    for i, (t, frame) in enumerate(recs):
+        for _ in range(per_frame + (i < extra)):
+            cls, d = rng.choice(pool)
+            out.append((t, d))
+            sent[cls] += 1
+        out.append((t, frame))
+        sent["messages"] += 1
+        if i % 10 == 5:
+            out.append((t, frame))
+            sent["duplicate"] += 1
+    return out, sent
+
+
+def _class_counts(c: LinkCounters) -> Counter[str]:
+    return Counter({k: getattr(c, k) for k in ("messages", *(k for k, _ in DROP_CLASSES)) if getattr(c, k)})
+
+
 def test_junk_interleaved_with_a_real_aircraft_is_counted_and_changes_no_alarm(tmp_path: Path) -> None:
-    log, recs, pool, cfg = _frozen_flight_and_junk(tmp_path)
+    log, recs, _pool, cfg = _frozen_flight_and_junk(tmp_path)
     events: list = []
     mon = Monitor(cfg, ["udpin:127.0.0.1:0"], [], None, sinks=[events.append])
     link = mon.links[0]
-    rng = random.Random(3)
-    per_frame, extra = divmod(N_JUNK_FED, len(recs))
-    for i, (t, frame) in enumerate(recs):
-        for _ in range(per_frame + (i < extra)):
-            link.feed_datagram(rng.choice(pool), ("127.0.0.1", 9), t)
-        link.feed_datagram(frame, ("127.0.0.1", 5), t)
+    stream, sent = labelled_stream(recs, N_JUNK_FED)
+    for t, d in stream:
+        link.feed_datagram(d, ("127.0.0.1", 9), t)
     c = link.counters
-    assert c.datagrams == N_JUNK_FED + len(recs)
-    assert c.messages == len(recs) and c.by_sysid.get(1, 0) == len(recs)
-    assert c.dropped == N_JUNK_FED  # every junk datagram counted, once
-    assert sorted(mon.router.aircraft) == [1] and mon.stats.handle_errors == 0
+    assert c.datagrams == len(stream) and _class_counts(c) == sent  # each datagram once, in its class
+    assert c.by_sysid == {1: len(recs), 42: 1} and sorted(mon.router.aircraft) == [1]
+    assert list(mon.router.not_diagnosed) == [42] and mon.stats.handle_errors == 0
+    ref = replay(log, config=cfg).events
+    assert faults([e.to_dict() for e in events]) == faults(ref) and faults(ref)
+
+
+def test_a_flood_over_the_loopback_in_lock_step_is_counted_exactly(tmp_path: Path) -> None:
+    """Real UDP through the socket and the batch reader, paced at 4x the flight's time, each chunk
+    counted by the monitor before the next is sent: no datagram is dropped by the kernel, so
+    every count is exact, whatever the machine's load."""
+    log, recs, _pool, cfg = _frozen_flight_and_junk(tmp_path)
+    events: list = []
+    mon = Monitor(cfg, ["udpin:127.0.0.1:0"], [], None, sinks=[events.append])
+    stream, sent = labelled_stream(recs, N_JUNK_FED)
+    waits: list[int] = []
+
+    async def body() -> None:
+        link = mon.links[0]
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        addr = ("127.0.0.1", link.local_address[1])
+        t0, wall0 = stream[0][0], time.monotonic()
+        try:
+            for k in range(0, len(stream), CHUNK):
+                chunk = stream[k:k + CHUNK]
+                ahead = wall0 + (chunk[0][0] - t0) / 4.0 - time.monotonic()
+                if ahead > 0:
+                    await asyncio.sleep(ahead)
+                for _t, d in chunk:
+                    s.sendto(d, addr)
+                n = 0
+                while link.counters.datagrams < k + len(chunk):  # lock-step: bounded by with_monitor's timeout
+                    await asyncio.sleep(0.001)
+                    n += 1
+                waits.append(n)
+        finally:
+            s.close()
+        await asyncio.sleep(0.1)
+
+    asyncio.run(with_monitor(mon, body))
+    c = mon.links[0].counters
+    assert c.datagrams == len(stream) and _class_counts(c) == sent
+    assert c.by_sysid == {1: len(recs), 42: 1} and sorted(mon.router.aircraft) == [1]
     ref = replay(log, config=cfg).events
     assert faults([e.to_dict() for e in events]) == faults(ref) and faults(ref)
 
@@ -90,6 +159,8 @@ def test_junk_flood_from_another_process_on_the_loopback(tmp_path: Path) -> None
     assert int(result.read_text().split()[0]) == N_JUNK
     real = c.by_sysid.get(1, 0)
     received_junk = c.datagrams - real
+    print(f"blast: {received_junk} of {N_JUNK} junk datagrams and {real} of {len(recs)} real packets received; "
+          f"{c.summary()}")  # measured, not asserted
     # how much of the blast the kernel lets through depends on the machine's load; that some got
     # in does not (the socket is bound before the flood starts and queues until it is full)
     assert received_junk > 0

@@ -7,7 +7,7 @@ counted once and dropped without parsing. Each frame is then checked, cheapest f
 counted in exactly one class of ``LinkCounters``:
 
 1. ``foreign``: its system id is not admitted (``Admission``: when the monitor config names
-   aircraft and does not adopt strangers);
+   aircraft and does not adopt strangers; a stranger's unknown message id is foreign too);
 2. ``unsigned_dropped``: signing is required and the frame is not signed;
 3. ``unknown_msgid``: a message id this dialect does not know (its CRC cannot be checked);
 4. ``duplicate``: the same message id, sequence number and payload as one of the last packets of
@@ -36,6 +36,8 @@ STRANGER_SAMPLE_S = 1.0
 _V2_HEADER = 10  # magic, len, incompat, compat, seq, sysid, compid, msgid (3)
 _V1_HEADER = 6  # magic, len, seq, sysid, compid, msgid
 KNOWN_MSGIDS = frozenset(mavlink2.mavlink_map)
+_KNOWN = np.array(sorted(KNOWN_MSGIDS), dtype=np.int64)
+_CRC_EXTRA = {k: v.crc_extra for k, v in mavlink2.mavlink_map.items()}
 
 #: the drop classes in the order they are checked, with the short names shown on screen
 DROP_CLASSES = (("junk", "junk"), ("foreign", "foreign"), ("unsigned_dropped", "unsigned"),
@@ -102,6 +104,16 @@ def frame_spans(data: bytes) -> list[tuple[int, int]] | None:
     return out
 
 
+def crc_ok(frame: bytes, msgid: int) -> bool:
+    """The frame's CRC (MAVLink's CRC-16/MCRF4XX over header and payload, then the message's
+    CRC_EXTRA; pymavlink's ``x25crc``), checked before pymavlink builds the message: a flood of bad
+    CRCs costs a checksum each, not a failed decode."""
+    end = len(frame) - (13 if frame[0] == 0xFD and frame[2] else 0) - 2
+    crc = mavlink2.x25crc(frame[1:end])
+    crc.accumulate(bytes((_CRC_EXTRA[msgid],)))
+    return crc.crc == frame[end] | frame[end + 1] << 8
+
+
 def header(frame: bytes) -> tuple[int, int, int, int, bool, bytes]:
     """(system id, component id, sequence, message id, signed, payload) from a frame's header."""
     if frame[0] == 0xFD:
@@ -114,9 +126,10 @@ class Admission:
     """The system-id allow-list of a monitor whose config names its aircraft and does not adopt
     strangers: the named aircraft, the ground stations (``gcs_sysids``, our own system id, and
     those the router learns from their HEARTBEAT: ``ground`` is the router's live set) pass.
-    A system id the router has already listed as not diagnosed (``decided``) is dropped. Any
-    other gets ``STRANGER_SAMPLE_S``-spaced samples through, one HEARTBEAT and one other frame,
-    so the router can list it (or learn it is a ground station) without parsing a flood of it."""
+    A system id the router has already listed as not diagnosed (``decided``) is dropped, and so
+    is a stranger's message id this dialect does not know. Any other gets
+    ``STRANGER_SAMPLE_S``-spaced samples through, one HEARTBEAT and one other frame, so the router
+    can list it (or learn it is a ground station) without parsing a flood of it."""
 
     def __init__(self, allowed: Iterable[int], ground: set[int], decided: Mapping[int, Any]) -> None:
         self.allowed = frozenset(allowed)
@@ -124,22 +137,26 @@ class Admission:
         self.decided = decided
         self._next_heartbeat = [-math.inf] * 256
         self._next_other = [-math.inf] * 256
-        self._table = np.zeros(256, dtype=bool)
-        self._table_n = 0
+        self._admitted = np.zeros(256, dtype=bool)
+        self._decided = np.zeros(256, dtype=bool)
+        self._table_n = (-1, -1)
 
-    def decided_table(self) -> np.ndarray:
-        """``decided`` as a 256-entry mask (for ``prefilter``)."""
-        if len(self.decided) != self._table_n:
-            self._table[:] = False
-            self._table[[s for s in self.decided if 0 <= s < 256 and s not in self.allowed
-                         and s not in self.ground]] = True
-            self._table_n = len(self.decided)
-        return self._table
+    def tables(self) -> tuple[np.ndarray, np.ndarray]:
+        """(admitted, decided) as 256-entry masks of system ids (for ``prefilter``)."""
+        n = (len(self.ground), len(self.decided))
+        if n != self._table_n:
+            self._admitted[:] = False
+            self._admitted[[s for s in (*self.allowed, *self.ground) if 0 <= s < 256]] = True
+            self._decided[:] = False
+            self._decided[[s for s in self.decided if 0 <= s < 256]] = True
+            self._decided &= ~self._admitted
+            self._table_n = n
+        return self._admitted, self._decided
 
     def __call__(self, sysid: int, msgid: int, t: float) -> bool:
         if sysid in self.allowed or sysid in self.ground:
             return True
-        if sysid in self.decided:
+        if sysid in self.decided or msgid not in KNOWN_MSGIDS:
             return False
         nxt = self._next_heartbeat if msgid == 0 else self._next_other
         if t < nxt[sysid]:
@@ -148,20 +165,23 @@ class Admission:
         return True
 
 
-_NO_STRANGERS = np.zeros(256, dtype=bool)
-
-
-def prefilter(heads: np.ndarray, lens: np.ndarray, decided: np.ndarray | None) -> tuple[np.ndarray, int, int]:
+def prefilter(heads: np.ndarray, lens: np.ndarray, admission: Admission | None
+              ) -> tuple[np.ndarray, int, int]:
     """``frame_len`` and the sure part of ``Admission`` on a batch of datagrams: ``heads`` their
-    first ten bytes (k x 10 uint8), ``lens`` their lengths, ``decided`` a mask of the system ids
-    already listed as not diagnosed (None: no allow-list). Returns (the indices to check one by
-    one, how many are junk, how many are foreign)."""
+    first ten bytes (k x 10 uint8), ``lens`` their lengths. Returns (the indices to check one by
+    one, how many are junk, how many are foreign: one frame of a system id already listed as not
+    diagnosed, or of a stranger with a message id nobody knows)."""
     m, plen, flags = heads[:, 0], heads[:, 1].astype(np.int64), heads[:, 2]
     v2 = (m == 0xFD) & (lens >= _V2_HEADER) & ((flags & ~np.uint8(mavlink2.MAVLINK_IFLAG_SIGNED)) == 0)
     v1 = (m == 0xFE) & (lens >= _V1_HEADER)
     flen = np.where(v2, 12 + plen + 13 * flags.astype(np.int64), np.where(v1, 8 + plen, 0))
     framed = (v2 | v1) & (flen <= lens)
+    junk = int(len(lens) - np.count_nonzero(framed))
+    if admission is None:
+        return np.flatnonzero(framed), junk, 0
+    admitted, decided = admission.tables()
     sysid = np.where(v2, heads[:, 5], heads[:, 3])
-    foreign = framed & (flen == lens) & (decided if decided is not None else _NO_STRANGERS)[sysid]
-    rest = framed & ~foreign
-    return np.flatnonzero(rest), int(len(lens) - np.count_nonzero(framed)), int(np.count_nonzero(foreign))
+    h = heads.astype(np.int64)
+    msgid = np.where(v2, h[:, 7] | h[:, 8] << 8 | h[:, 9] << 16, h[:, 5])
+    foreign = framed & (flen == lens) & ~admitted[sysid] & (decided[sysid] | ~np.isin(msgid, _KNOWN))
+    return np.flatnonzero(framed & ~foreign), junk, int(np.count_nonzero(foreign))

@@ -36,7 +36,7 @@ from typing import Any
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from ..aircraft import RecentPackets
-from .ingest import KNOWN_MSGIDS, Admission, LinkCounters, frame_len, frame_spans, header
+from .ingest import KNOWN_MSGIDS, Admission, LinkCounters, crc_ok, frame_len, frame_spans, header
 from .signing import SignatureCheck, Verdict, frame_timestamp
 from .udp import Address, _UdpSocket, is_loopback, open_naming_url, parse_url
 
@@ -206,9 +206,12 @@ class Link:
             if recent.seen_before(key):
                 c.duplicate += 1
                 return
+        if not crc_ok(frame, msgid):
+            c.bad_crc += 1
+            return
         try:
             m = self.parser.decode(bytearray(frame))
-        except Exception:  # bad CRC, struct errors and the like from a malformed payload
+        except Exception:  # struct errors and the like from a malformed payload
             c.bad_crc += 1
             return
         if m is None or m.get_type() == "BAD_DATA":

@@ -97,8 +97,7 @@ class _UdpSocket:
         lens = r.lengths(k)
         now = link.clock()
         ts = r.times(k, now).tolist() if self.kernel_ts else None
-        adm = link.admission
-        idx, junk, foreign = prefilter(r.bytes2d[:k, :10], lens, adm.decided_table() if adm is not None else None)
+        idx, junk, foreign = prefilter(r.bytes2d[:k, :10], lens, link.admission)
         c = link.counters
         c.datagrams += k - len(idx)
         c.bytes += int(lens.sum() - lens[idx].sum())
