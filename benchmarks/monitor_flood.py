@@ -45,7 +45,8 @@ AIRCRAFT = (1, 2, 3)
 DRAIN_S = 1.0
 
 
-def trial(recs: list[tuple[float, bytes]], pool: list[bytes] | None, tmp: Path, tag: str) -> dict[str, Any]:
+def trial(recs: list[tuple[float, bytes]], pool: list[bytes] | None, tmp: Path, tag: str,
+          others: set[int] | None = None) -> dict[str, Any]:
     """One run: the fleet streamed in real time, with the flood ``pool`` sent meanwhile (None: none)."""
     fleet_path = tmp / "fleet.bin"
     if not fleet_path.exists():
@@ -55,6 +56,10 @@ def trial(recs: list[tuple[float, bytes]], pool: list[bytes] | None, tmp: Path, 
                   sinks=[events.append])
     out: dict[str, Any] = {"run": tag, "aircraft_sent": len(recs), "flood_sent": 0, "flood_rate": 0.0}
     rss: list[float] = []
+
+    def pin() -> None:  # the senders on the other core (--pin)
+        if others:
+            os.sched_setaffinity(0, others)
 
     async def sample_rss() -> None:
         while True:
@@ -72,10 +77,10 @@ def trial(recs: list[tuple[float, bytes]], pool: list[bytes] | None, tmp: Path, 
             pool_file = tmp / "pool.bin"
             pool_file.write_bytes(b"".join(struct.pack("<H", len(j)) + j for j in pool))
             flood = await asyncio.create_subprocess_exec(sys.executable, "-c", FLOODER, str(pool_file), str(port),
-                                                         "0", "0", str(result), str(stop_file))
+                                                         "0", "0", str(result), str(stop_file), preexec_fn=pin)
         cpu0, wall0 = time.process_time(), time.monotonic()
         proc = await asyncio.create_subprocess_exec(sys.executable, "-c", SENDER, str(fleet_path), str(port), "-1",
-                                                    stdout=asyncio.subprocess.PIPE)
+                                                    stdout=asyncio.subprocess.PIPE, preexec_fn=pin)
         line = await proc.stdout.readline()  # type: ignore[union-attr]
         await proc.wait()
         if flood is not None:
@@ -126,8 +131,15 @@ def main() -> int:
     ap.add_argument("--duration", type=float, default=40.0, help="seconds of flight per run")
     ap.add_argument("--fault-at", type=float, default=15.0)
     ap.add_argument("--label", default="", help="what code this run measures (written into the docs)")
+    ap.add_argument("--pin", action="store_true",
+                    help="the monitor on one core, the flood and the aircraft's sender on the other")
     ap.add_argument("--update-docs", action="store_true")
     a = ap.parse_args()
+    others: set[int] | None = None
+    if a.pin and hasattr(os, "sched_setaffinity") and len(os.sched_getaffinity(0)) >= 2:
+        cpus = sorted(os.sched_getaffinity(0))
+        others = set(cpus[1:])
+        os.sched_setaffinity(0, {cpus[0]})
     keep = tempfile.TemporaryDirectory()
     snapshot_configs(Path(keep.name))
     base = flights(a.fault_at, a.duration)
@@ -137,7 +149,7 @@ def main() -> int:
     t0 = time.time()
     with tempfile.TemporaryDirectory() as td:
         tmp = Path(td)
-        runs = [trial(recs, None, tmp, "baseline"), trial(recs, pool, tmp, "flood")]
+        runs = [trial(recs, None, tmp, "baseline", others), trial(recs, pool, tmp, "flood", others)]
     for r in runs:
         print({k: (round(v, 4) if isinstance(v, float) else v) for k, v in r.items()}, flush=True)
     ref = runs[0]["alarms"]
@@ -146,7 +158,8 @@ def main() -> int:
         f"{os.getloadavg()[0]:.1f} at the end (other work on the 2 cores); {a.duration:.0f} s of flight per run "
         f"(sys 1 banshee, 2 citation, 3 vireo at 50 Hz, faults at {a.fault_at:.0f} s), {len(recs)} aircraft "
         f"packets; the flood pool: {len(pool)} datagrams (random bytes, malformed MAVLink, valid frames of "
-        f"sysids 42/77/201), sent in a loop by one process; {time.time() - t0:.0f} s in all."
+        f"sysids 42/77/201), sent in a loop by one process; {time.time() - t0:.0f} s in all"
+        + ("; the monitor pinned to one core, the flood and the aircraft's sender to the other." if others else ".")
         + (f" Code: {a.label}." if a.label else ""),
         "",
         "| run | flood sent [datagrams/s] | received | kernel dropped | monitor CPU | aircraft packets handled | "

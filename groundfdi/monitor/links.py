@@ -13,9 +13,12 @@ blocks the event loop:
 - anything else (``/dev/ttyUSB0`` or ``/dev/ttyUSB0,57600``): a serial port read by
   pymavlink's connection in a thread, handing bytes to the loop.
 
-Every UDP datagram is parsed on its own: bytes left over at its end (a torn or
-junk frame) are counted and dropped, so junk from one sender can never swallow
-the next sender's frame. A listener binds to loopback unless ``allow_remote``.
+Every UDP datagram is taken on its own: it must be one frame or several whole
+ones, found from their headers before anything is parsed (``ingest``); anything
+else is junk, counted once, so junk from one sender can never swallow the next
+sender's frame. Each frame is then checked cheapest first (system-id allow-list,
+signing required, message id, duplicate, CRC, signature) and counted in exactly
+one class of ``LinkCounters``. A listener binds to loopback unless ``allow_remote``.
 
 Signing (MAVLink 2): with a key, pymavlink decodes without it (CRC only) and every
 signed packet is checked by ``signing.SignatureCheck``: signature first, then the
