@@ -69,7 +69,7 @@ def trial(recs: list[tuple[float, bytes]], pool: list[bytes] | None, tmp: Path, 
     async def main() -> None:
         await mon.start()
         port = mon.links[0].local_address[1]
-        out["rcvbuf"] = mon.links[0].rcvbuf
+        out["rcvbuf"] = getattr(mon.links[0], "rcvbuf", 0)
         sampler = asyncio.create_task(sample_rss())
         flood = None
         stop_file, result = tmp / f"stop-{tag}", tmp / f"flood-{tag}.txt"
