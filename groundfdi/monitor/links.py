@@ -200,15 +200,12 @@ class Link:
         if msgid not in KNOWN_MSGIDS:
             c.unknown_msgid += 1
             return
-        recent = None
-        if not (signed and self.signature is not None):
-            key = (msgid, seq, payload)
-            recent = self._recent.get((sysid, compid))
-            if recent is None:
-                recent = self._recent[(sysid, compid)] = RecentPackets()
-            if recent.seen_before(key):
-                c.duplicate += 1
-                return
+        dedup = not (signed and self.signature is not None)
+        key = (msgid, seq, payload)
+        recent = self._recent.get((sysid, compid))  # made on the first accepted frame: junk makes none
+        if dedup and recent is not None and recent.seen_before(key):
+            c.duplicate += 1
+            return
         if not crc_ok(frame, msgid):
             c.bad_crc += 1
             return
@@ -222,7 +219,9 @@ class Link:
             return
         if signed and self.signature is not None and not self._verified(m, frame, sysid, compid):
             return
-        if recent is not None:
+        if dedup:
+            if recent is None:
+                recent = self._recent[(sysid, compid)] = RecentPackets()
             recent.add(key)
         self._deliver(m, addr, recv_t)
 
