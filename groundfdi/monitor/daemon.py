@@ -41,13 +41,18 @@ from ..profile import MonitorConfig
 from ..router import Router
 from .alarm_log import DurableAlarmLog
 from .board import AlarmBoard, AlarmEntry, ack_record
+from .ingest import Admission
 from .links import Link
 from .rate_requests import RateRequester
+from .record import TlogRecorder
 from .signing import load_signing_key
 from .statustext_out import StatusEncoder, should_send
 from .udp import UdpOut
 
 QUEUE_MAX = 50_000  # messages waiting per aircraft before new ones are dropped (and counted)
+#: messages an aircraft's worker handles before the readers and the other aircraft get a turn
+#: (a few ms of pipeline work, so the sockets are drained before a flood fills them)
+WORKER_BATCH = 64
 HOUSEKEEPING_S = 0.25
 HEARTBEAT_S = 1.0
 
@@ -92,6 +97,7 @@ class Monitor:
         fsync: bool = True,
         measure: bool = False,
         request_rates: bool | None = None,
+        record: str | Path | None = None,
     ) -> None:
         self.config = config
         self.clock = clock
@@ -104,14 +110,20 @@ class Monitor:
             raise ValueError("require_signing is set but no signing key (signing_key_file) is given")
         self.router = Router(config, on_new=self._on_new)
         self.router.gcs.add(config.source_system)  # our own frames looping back are not aircraft
+        # a config that names its aircraft and adopts no stranger (sysid 0 is never named): the
+        # links drop other system ids from their header, before parsing (``ingest.Admission``)
+        self.admission = None if config.adopts(0) else Admission(
+            (int(k) for k in config.aircraft), self.router.gcs, self.router.not_diagnosed)
         self.links = [Link(u, self.dispatch, signing_key=signing_key,
                            require_signing=self.require_signing, allow_remote=allow_remote,
-                           clock=clock) for u in connect]
+                           clock=clock, admission=self.admission) for u in connect]
         outs = list(config.statustext_out if statustext_out is None else statustext_out)
         self.outputs = [UdpOut(u) for u in outs]
         self.encoder = StatusEncoder(config.source_system, config.source_component, signing_key)
         path = alarm_log if alarm_log is not None else config.alarm_log
         self.log = DurableAlarmLog(path, fsync) if path else None
+        #: the .tlog of every packet the links accepted, at its reception time (``record``)
+        self.recorder = TlogRecorder(record) if record else None
         self.board = AlarmBoard()
         self.operator = config.operator or _login_name()
         self.sinks = list(sinks)
@@ -183,6 +195,8 @@ class Monitor:
         if self.log is not None:
             self.log.close()
             self.log = None
+        if self.recorder is not None:
+            self.recorder.close()
 
     def on_new_aircraft(self, fn: Callable[[Aircraft], None]) -> None:
         self._new_callbacks.append(fn)
@@ -191,6 +205,8 @@ class Monitor:
     def dispatch(self, link: Link | None, addr: Any, msg: Any, recv_t: float) -> None:
         """A message accepted by a link: queue it for its aircraft's worker, or (a new
         system id, or no workers running) route it at once."""
+        if self.recorder is not None:
+            self.recorder.write(recv_t, msg.get_msgbuf())
         sysid = msg.get_srcSystem()
         q = self._queues.get(sysid)
         if q is not None:
@@ -279,7 +295,7 @@ class Monitor:
             if n > stats.max_backlog:
                 stats.max_backlog = n
             batch = [item]
-            for _ in range(min(n, 255)):
+            for _ in range(min(n, WORKER_BATCH - 1)):
                 batch.append(q.get_nowait())
             for msg, recv_t in batch:
                 handle(ac, msg, recv_t)
@@ -352,6 +368,8 @@ class Monitor:
         fsync follows off the loop (``alarm_log``).
         """
         unix = self.clock()
+        if self.recorder is not None:  # the packets behind an alarm are on disk before it is
+            self.recorder.flush()
         if self.log is not None:
             self.log.write_events(events, unix)
         self._release(events, recv_t, unix)
