@@ -68,3 +68,52 @@ def test_two_tcp_clients_interleaved_are_both_decoded(tmp_path: Path) -> None:
     for data in replies:
         mav = mavlink2.MAVLink(None)
         assert any(m.get_type() == "HEARTBEAT" and m.get_srcSystem() == 254 for m in mav.parse_buffer(data) or [])
+
+
+def test_a_tcp_link_whose_server_closes_reconnects_and_says_so(tmp_path: Path,
+                                                               caplog: pytest.LogCaptureFixture) -> None:
+    """`--connect tcp:` to a server that hangs up after its first frames: the link says it is
+    reconnecting, connects again, the second connection's frames are decoded, and the heartbeats
+    sent meanwhile raise no asyncio 'socket.send() raised exception.' noise."""
+    from groundfdi.monitor.daemon import Monitor
+
+    log = write_flight(tmp_path / "f.tlog", Flight(duration=8.0, gcs_statustext=False))
+    frames = [b for _t, b in records(log)]
+    half = len(frames) // 2
+    seen: dict[str, object] = {}
+    states: set[str] = set()
+    conns: list[int] = []
+
+    async def serve(reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+        conns.append(1)
+        part = frames[:half] if len(conns) == 1 else frames[half:]
+        writer.write(b"".join(part))
+        await writer.drain()
+        if len(conns) == 1:
+            await asyncio.sleep(0.3)
+            writer.close()  # the second connection stays open until the monitor stops
+
+    async def main() -> None:
+        server = await asyncio.start_server(serve, "127.0.0.1", 0)
+        port = server.sockets[0].getsockname()[1]
+        mon = Monitor(health_only_config(tmp_path), [f"tcp:127.0.0.1:{port}"], [], "", fsync=False)
+
+        async def body() -> None:
+            for _ in range(60):  # heartbeats go to the closed connection meanwhile
+                mon.send_heartbeat()
+                states.add(mon.links[0].state)
+                await asyncio.sleep(0.1)
+                if mon.links[0].reconnects and mon.links[0].counters.messages >= len(frames) - 5:
+                    break
+
+        await with_monitor(mon, body)
+        server.close()
+        seen["mon"] = mon
+
+    with caplog.at_level("WARNING", logger="asyncio"):
+        asyncio.run(main())
+    mon = seen["mon"]
+    assert "closed by the peer, reconnecting" in states
+    assert mon.links[0].reconnects == 1 and len(conns) == 2 and mon.links[0].state == ""
+    assert mon.links[0].counters.messages >= len(frames) - 5  # both halves decoded
+    assert not [r for r in caplog.records if "socket.send() raised exception" in r.getMessage()]

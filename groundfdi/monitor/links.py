@@ -43,6 +43,8 @@ from .ingest import KNOWN_MSGIDS, Admission, LinkCounters, crc_ok, frame_len, fr
 from .signing import SignatureCheck, Verdict, frame_timestamp
 from .udp import Address, _UdpSocket, is_loopback, open_naming_url, parse_url
 
+TCP_RETRY_MAX_S = 10.0  # a tcp link whose server went away is tried again at most this far apart
+
 #: called for every accepted message: (link, sender address, message, receive unix time)
 MessageHandler = Callable[["Link", Address, Any, float], None]
 __all__ = ["Link", "LinkCounters", "MessageHandler"]
@@ -77,6 +79,8 @@ class Link:
         self._serial: Any = None
         self._thread: threading.Thread | None = None
         self._closing = False
+        self.state = ""  # what is wrong with the link, for the operator ("" = nothing)
+        self.reconnects = 0  # a tcp link connected again after the server closed it
         self.local_address: Address = None
         #: set while the reader drains a burst (more than ``BURST`` datagrams waiting): the
         #: monitor then queues messages for the aircraft workers instead of handling them inline
@@ -146,11 +150,33 @@ class Link:
             writer.close()
 
     async def _read_stream(self, reader: asyncio.StreamReader) -> None:
-        while True:
-            data = await reader.read(65536)
-            if not data:
-                return
-            self.feed_stream(data, self.clock())
+        """Read a ``tcp`` link; when the server closes it (or it fails), say so in ``state`` and
+        connect again, backing off from 1 s to ``TCP_RETRY_MAX_S``, until the link is closed."""
+        wait = 1.0
+        while not self._closing:
+            try:
+                while True:
+                    data = await reader.read(65536)
+                    if not data:
+                        break
+                    self.feed_stream(data, self.clock())
+            except ConnectionError:
+                pass
+            if self._writer is not None:
+                self._writer.close()
+                self._writer = None
+            while not self._closing:
+                self.state = "closed by the peer, reconnecting"
+                await asyncio.sleep(wait)
+                try:
+                    reader, self._writer = await asyncio.open_connection(self.host, self.port)
+                except OSError:
+                    wait = min(2.0 * wait, TCP_RETRY_MAX_S)
+                    continue
+                self.state = ""
+                self.reconnects += 1
+                wait = 1.0
+                break
 
     async def close(self) -> None:
         self._closing = True
@@ -311,7 +337,7 @@ class Link:
                     self._transport.sendto(data)
                     n = 1
             elif self.kind == "tcp":
-                if self._writer is not None:
+                if self._writer is not None and not self._writer.is_closing():
                     self._writer.write(data)
                     n = 1
             elif self.kind == "tcpin":
@@ -335,7 +361,7 @@ class Link:
     def describe(self) -> str:
         if self.local_address and self.kind in ("udpin", "tcpin"):
             return f"{self.kind}:{self.local_address[0]}:{self.local_address[1]}"
-        return self.url
+        return f"{self.url} ({self.state})" if self.state else self.url
 
 
 def _is_signed(buf: Any) -> bool:

@@ -14,15 +14,22 @@ STATUS_S = 10.0  # headless: how often a link's drop counters are printed, when 
 
 
 async def _status_lines(mon: Any, console: Console) -> None:
-    """Headless: one line per link whose drops changed in the last ``STATUS_S``."""
+    """Headless: a line when a link's state changes (a tcp server gone, connected again), and one
+    per link whose drops changed in the last ``STATUS_S``."""
     last: dict[int, int] = {}
+    state = {i: lk.state for i, lk in enumerate(mon.links)}
+    ticks = 0
     while True:
-        await asyncio.sleep(STATUS_S)
+        await asyncio.sleep(1.0)
+        ticks += 1
         for i, lk in enumerate(mon.links):
+            if lk.state != state[i]:
+                console.print(f"{lk.url}: {lk.state or 'connected again'}", highlight=False)
+                state[i] = lk.state
             c = lk.counters
-            if c.dropped != last.get(i, 0):
+            if ticks % int(STATUS_S) == 0 and c.dropped != last.get(i, 0):
                 console.print(f"{lk.describe()}: {c.summary()}", highlight=False)
-            last[i] = c.dropped
+                last[i] = c.dropped
 
 
 def load_config(path: str | None) -> Any:
