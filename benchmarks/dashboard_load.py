@@ -7,7 +7,7 @@ Each run is `groundfdi demo` (three aircraft on loopback UDP, faults at --fault-
 fault_at + after seconds; with the dashboard it renders a real rich Live screen (200x60) into
 an off-screen terminal. Reported per mode: runs in which each demo alarm was raised (the Banshee
 pitot clog, the Citation airspeed bias, the Vireo right elevon), their delays after the fault,
-and the Citation bias estimate; and the dashboard's frames and render time.
+counted on each aircraft's own boot clock, and the dashboard's frames and render time.
 """
 
 from __future__ import annotations
@@ -42,7 +42,24 @@ def _burn(stop: mp.Event) -> None:  # type: ignore[valid-type]
             x += 1
 
 
-def one_run(dashboard: bool, fault_at: float, after: float, tmp: Path, k: int) -> dict:
+def boot_at_fault(fault_at: float) -> dict[int, float]:
+    """Each demo aircraft's boot clock when its fault starts (delays are counted on the aircraft's
+    own clock: the monitor's start-up time, longer with the dashboard, must not enter them)."""
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+    out = {}
+    for sysid, _doc, _make in demo.DEMO_AIRCRAFT:
+        parser = mavlink2.MAVLink(None)
+        recs = demo.render_demo_aircraft(sysid, fault_at)
+        for t, frame in recs:
+            m = parser.decode(bytearray(frame))
+            if m.get_type() == "ATTITUDE":  # flight time = record time - the first record's
+                out[sysid] = m.time_boot_ms / 1e3 + fault_at - (t - recs[0][0])
+                break
+    return out
+
+
+def one_run(dashboard: bool, fault_at: float, after: float, tmp: Path, k: int, boot0: dict[int, float]) -> dict:
     log = tmp / f"{'dash' if dashboard else 'head'}{k}.jsonl"
     box: list = []
     con = (Console(file=io.StringIO(), force_terminal=True, width=200, height=60) if dashboard
@@ -54,7 +71,7 @@ def one_run(dashboard: bool, fault_at: float, after: float, tmp: Path, k: int) -
     for e in ev:
         for name, (sysid, faults) in EXPECTED.items():
             if e["sysid"] == sysid and e["fault"] in faults and e["state"] == "raised" and name not in out["raised"]:
-                out["raised"][name] = (e["t"] - fault_at, e["fault"])
+                out["raised"][name] = (e["time_boot_s"] - boot0[sysid], e["fault"])
         if e["sysid"] == 2 and e["fault"] == "airspeed_sensor" and e["state"] == "raised":
             out["bias"] = e.get("estimate", {}).get("magnitude")
     mon = box[0]
@@ -76,13 +93,14 @@ def main() -> None:
     burners = [mp.Process(target=_burn, args=(stop,), daemon=True) for _ in range(a.burners)]
     for b in burners:
         b.start()
+    boot0 = boot_at_fault(a.fault_at)
     res: dict[str, list[dict]] = {"headless": [], "dashboard": []}
     t0 = time.time()
     try:
         with tempfile.TemporaryDirectory() as d:
             for k in range(a.runs):
                 for mode in ("headless", "dashboard"):
-                    r = one_run(mode == "dashboard", a.fault_at, a.after, Path(d), k)
+                    r = one_run(mode == "dashboard", a.fault_at, a.after, Path(d), k, boot0)
                     res[mode].append(r)
                     print(mode, k, {x: (round(v[0], 1), v[1]) for x, v in r["raised"].items()}, r["frames"],
                           flush=True)
