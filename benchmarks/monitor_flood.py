@@ -89,7 +89,8 @@ def trial(recs: list[tuple[float, bytes]], pool: list[bytes] | None, tmp: Path, 
             k, secs = result.read_text().split()
             out["flood_sent"], out["flood_rate"] = int(k), int(k) / float(secs)
         await asyncio.sleep(DRAIN_S)
-        out["cpu"] = (time.process_time() - cpu0) / (time.monotonic() - wall0)
+        out["cpu_s"] = time.process_time() - cpu0
+        out["cpu"] = out["cpu_s"] / (time.monotonic() - wall0)
         sampler.cancel()
         out["aircraft_sent"] = int(line.split()[0])
         await mon.stop()
@@ -174,7 +175,13 @@ def main() -> int:
             f"{r['rss_last']:.0f} / {r['rss_max']:.0f} | "
             + ("(the baseline: " + ", ".join(f"sys{k[0]} {k[1]}/{k[2]} at {v:.1f} s" for k, v in ref.items()) + ")"
                if r is runs[0] else compare(ref, r["alarms"])) + " |")
-    lines += ["", f"Receive buffer granted by the kernel: {runs[0]['rcvbuf']} bytes." if runs[0]["rcvbuf"] else ""]
+    base, fl = runs
+    us = (fl["cpu_s"] - base["cpu_s"]) / max(1, fl["received"] - base["received"]) * 1e6
+    lines += ["", f"The flood's cost to the monitor: {us:.2f} µs of CPU per flood datagram received (the flood run's "
+              f"CPU minus the baseline's, over the extra datagrams), so one core would take "
+              f"{1e6 / us / 1e3:.0f} k datagrams/s beside the three aircraft; the monitor got {fl['cpu']:.0%} of a "
+              f"core during the flood.",
+              f"Receive buffer granted by the kernel: {runs[0]['rcvbuf']} bytes." if runs[0]["rcvbuf"] else ""]
     text = "\n".join(lines)
     print(text)
     if a.update_docs:
