@@ -25,6 +25,7 @@ import argparse
 import asyncio
 import os
 import platform
+import socket
 import struct
 import sys
 import tempfile
@@ -113,6 +114,39 @@ def trial(recs: list[tuple[float, bytes]], pool: list[bytes] | None, tmp: Path, 
     return out
 
 
+def drain_cost(pool: list[bytes], rounds: int = 10, per_round: int = 5000) -> float:
+    """µs of the monitor's CPU per flood datagram: the socket filled while its reader is paused,
+    then drained; only the draining is timed (process time, so other work on the machine does not
+    count)."""
+    mon = Monitor(fleet_config(len(AIRCRAFT)), ["udpin:127.0.0.1:0"], [], None)
+    cost = [0.0, 0]
+
+    async def main() -> None:
+        await mon.start()
+        link = mon.links[0]
+        tr = link._transport
+        tr.loop.remove_reader(tr.sock.fileno())
+        drain = tr._drain_batch if getattr(tr, "batch", None) is not None else tr._drain
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        addr = ("127.0.0.1", link.local_address[1])
+        for r in range(rounds):
+            for i in range(per_round):
+                s.sendto(pool[(r * per_round + i) % len(pool)], addr)
+            n0, t0 = link.counters.datagrams, time.process_time()
+            while True:
+                before = link.counters.datagrams
+                drain()
+                if link.counters.datagrams == before:
+                    break
+            cost[0] += time.process_time() - t0
+            cost[1] += link.counters.datagrams - n0
+        s.close()
+        await mon.stop()
+
+    asyncio.run(main())
+    return cost[0] / max(1, cost[1]) * 1e6
+
+
 def compare(base: dict[tuple, float], got: dict[tuple, float]) -> str:
     missed = [k for k in base if k not in got]
     extra = [k for k in got if k not in base]
@@ -175,12 +209,10 @@ def main() -> int:
             f"{r['rss_last']:.0f} / {r['rss_max']:.0f} | "
             + ("(the baseline: " + ", ".join(f"sys{k[0]} {k[1]}/{k[2]} at {v:.1f} s" for k, v in ref.items()) + ")"
                if r is runs[0] else compare(ref, r["alarms"])) + " |")
-    base, fl = runs
-    us = (fl["cpu_s"] - base["cpu_s"]) / max(1, fl["received"] - base["received"]) * 1e6
-    lines += ["", f"The flood's cost to the monitor: {us:.2f} µs of CPU per flood datagram received (the flood run's "
-              f"CPU minus the baseline's, over the extra datagrams), so one core would take "
-              f"{1e6 / us / 1e3:.0f} k datagrams/s beside the three aircraft; the monitor got {fl['cpu']:.0%} of a "
-              f"core during the flood.",
+    us = drain_cost(pool)
+    lines += ["", f"The flood's cost to the monitor: {us:.2f} µs of CPU per flood datagram (50 000 of the pool "
+              f"queued in the socket, then drained; process time), so one core takes {1e6 / us / 1e3:.0f} k "
+              f"datagrams/s; the monitor got {runs[1]['cpu']:.0%} of a core during the flood run.",
               f"Receive buffer granted by the kernel: {runs[0]['rcvbuf']} bytes." if runs[0]["rcvbuf"] else ""]
     text = "\n".join(lines)
     print(text)
