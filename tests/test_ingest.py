@@ -4,22 +4,38 @@ prefilter agreeing with the per-datagram rule."""
 
 from __future__ import annotations
 
+import asyncio
 import random
+import socket
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
-from floodgen import foreign_frames, junk_pool, stranger_heartbeat
+import pytest
+from floodgen import foreign_frames, junk_pool, labelled_flood, stranger_heartbeat
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
-from test_monitor import health_only_config
+from test_monitor import health_only_config, with_monitor
 
 from groundfdi.monitor.daemon import Monitor
-from groundfdi.monitor.ingest import KNOWN_MSGIDS, STRANGER_SAMPLE_S, frame_len, frame_spans, header, prefilter
+from groundfdi.monitor.ingest import (
+    DROP_CLASSES,
+    KNOWN_MSGIDS,
+    STRANGER_SAMPLE_S,
+    frame_len,
+    frame_spans,
+    header,
+    prefilter,
+)
+from groundfdi.monitor.mmsg import MmsgReader
 
 
 def _frames(sysid: int, n: int, compid: int = 1) -> list[bytes]:
     mav = mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=compid)
-    return [bytes(mavlink2.MAVLink_attitude_message(i * 20, 0.1, 0.2, 0.3, 0.0, 0.0, 0.0).pack(mav))
-            for i in range(n)]
+    out = []
+    for i in range(n):
+        mav.seq = i % 256  # as a sender's send() advances it
+        out.append(bytes(mavlink2.MAVLink_attitude_message(i * 20, 0.1, 0.2, 0.3, 0.0, 0.0, 0.0).pack(mav)))
+    return out
 
 
 def test_a_datagram_is_whole_frames_or_junk() -> None:
@@ -82,3 +98,37 @@ def test_a_stranger_is_sampled_until_listed_and_a_ground_station_learned(tmp_pat
     # a HEARTBEAT lists a stranger at once
     link.feed_datagram(stranger_heartbeat(77), ("127.0.0.1", 7), 301.0)
     assert 77 in mon.router.not_diagnosed and c.by_sysid[77] == 1
+
+
+@pytest.mark.parametrize("batch", [True, False], ids=["recvmmsg", "recvmsg"])
+def test_both_udp_readers_count_each_class_exactly(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                   batch: bool) -> None:
+    """The batch reader (Linux) and the one-datagram-a-call fallback classify alike."""
+    if batch and not MmsgReader.available():
+        pytest.skip("recvmmsg is Linux only")
+    if not batch:
+        monkeypatch.setattr(MmsgReader, "available", staticmethod(lambda: False))
+    real = _frames(1, 250)
+    # real[1:6] again: duplicates (the first packet of a sender is remembered only once its seq
+    # has advanced: aircraft.RecentPackets)
+    sent = [stranger_heartbeat(42)] + [d for _c, d in labelled_flood(real)] + real[:50] + real[1:6]
+    want = Counter(messages=1 + 50, duplicate=5)
+    for cls, _d in labelled_flood(real):
+        want[cls] += 1
+    mon = Monitor(health_only_config(tmp_path), ["udpin:127.0.0.1:0"], [], None)
+
+    async def body() -> None:
+        link = mon.links[0]
+        assert (link._transport.batch is not None) is batch
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        for k in range(0, len(sent), 50):
+            for d in sent[k:k + 50]:
+                s.sendto(d, ("127.0.0.1", link.local_address[1]))
+            while link.counters.datagrams < min(k + 50, len(sent)):  # lock-step, bounded by with_monitor
+                await asyncio.sleep(0.001)
+        s.close()
+
+    asyncio.run(with_monitor(mon, body))
+    c = mon.links[0].counters
+    got = Counter({k: getattr(c, k) for k in ("messages", *(k for k, _ in DROP_CLASSES)) if getattr(c, k)})
+    assert c.datagrams == len(sent) and got == want

@@ -33,7 +33,7 @@ from groundfdi.sinks import read_jsonl
 
 N_JUNK = 100_000
 N_JUNK_FED = 40_000  # interleaved with the real flight's frames
-CHUNK = 500  # datagrams sent before waiting for the monitor to count them (lock-step)
+CHUNK = 500  # at most this many datagrams sent before waiting for the monitor to count them (lock-step)
 FLOOD_S = 0.0  # 0: one blast as fast as the loopback takes it; > 0: spread over this many seconds
 
 
@@ -96,26 +96,25 @@ def test_a_flood_over_the_loopback_in_lock_step_is_counted_exactly(tmp_path: Pat
     events: list = []
     mon = Monitor(cfg, ["udpin:127.0.0.1:0"], [], None, sinks=[events.append])
     stream, sent = labelled_stream(recs, N_JUNK_FED)
-    waits: list[int] = []
 
     async def body() -> None:
         link = mon.links[0]
         s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         addr = ("127.0.0.1", link.local_address[1])
         t0, wall0 = stream[0][0], time.monotonic()
+        # a chunk fills at most a quarter of the receive buffer the kernel granted (a stock kernel
+        # grants 416 kB; a datagram of 280 bytes takes about 1.3 kB of it)
+        step = max(16, min(CHUNK, link.rcvbuf // 4 // 1300))
         try:
-            for k in range(0, len(stream), CHUNK):
-                chunk = stream[k:k + CHUNK]
+            for k in range(0, len(stream), step):
+                chunk = stream[k:k + step]
                 ahead = wall0 + (chunk[0][0] - t0) / 4.0 - time.monotonic()
                 if ahead > 0:
                     await asyncio.sleep(ahead)
                 for _t, d in chunk:
                     s.sendto(d, addr)
-                n = 0
                 while link.counters.datagrams < k + len(chunk):  # lock-step: bounded by with_monitor's timeout
                     await asyncio.sleep(0.001)
-                    n += 1
-                waits.append(n)
         finally:
             s.close()
         await asyncio.sleep(0.1)
