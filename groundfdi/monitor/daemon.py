@@ -10,9 +10,11 @@ the socket is emptied first and the aircraft take turns. A housekeeping task ste
 periodic pipelines of silent aircraft (``Aircraft.tick``) and watches for link
 loss; a heartbeat task sends our HEARTBEAT at 1 Hz on every link and output.
 
-Every event goes, in this order: the JSONL alarm log (written and flushed to
-the OS), then the alarm board (dashboard), the console, and STATUSTEXT on the
-aircraft's own links and every ``--statustext-out``. An alarm is therefore in
+Every accepted message is first appended to the recording (``record``: a .tlog at
+reception times, flushed per reader batch and before any alarm). Every event
+goes, in this order: the JSONL alarm log (written and flushed to the OS), then
+the alarm board (dashboard), the console, and STATUSTEXT on the aircraft's own
+links and every ``--statustext-out``. An alarm is therefore in
 the log before anybody is shown or sent it, and a crash of the monitor loses
 none; the log's fsync (against a crash of the machine) follows in a thread.
 
