@@ -28,7 +28,6 @@ from __future__ import annotations
 import asyncio
 import gc
 import getpass
-import math
 import time
 from array import array
 from collections import deque
@@ -42,13 +41,14 @@ from ..events import Event, Verdict
 from ..profile import MonitorConfig
 from ..router import Router
 from .alarm_log import DurableAlarmLog
-from .board import AlarmBoard, AlarmEntry, ack_record
+from .alarm_out import AlarmOutput
+from .board import AlarmBoard, AlarmEntry
 from .ingest import Admission
 from .links import Link
 from .rate_requests import RateRequester
 from .record import TlogRecorder
 from .signing import load_signing_key
-from .statustext_out import StatusEncoder, should_send
+from .statustext_out import StatusEncoder
 from .udp import UdpOut
 
 QUEUE_MAX = 50_000  # messages waiting per aircraft before new ones are dropped (and counted)
@@ -123,15 +123,16 @@ class Monitor:
         self.outputs = [UdpOut(u) for u in outs]
         self.encoder = StatusEncoder(config.source_system, config.source_component, signing_key)
         path = alarm_log if alarm_log is not None else config.alarm_log
-        self.log = DurableAlarmLog(path, fsync) if path else None
         #: the .tlog of every packet the links accepted, at its reception time (``record``)
         self.recorder = TlogRecorder(record) if record else None
         self.board = AlarmBoard()
-        self.operator = config.operator or _login_name()
         self.sinks = list(sinks)
         self.stats = MonitorStats()
-        self.lost: set[int] = set()
         self.aircraft_links: dict[int, list[Link]] = {}
+        self.out = AlarmOutput(clock, DurableAlarmLog(path, fsync) if path else None, self.recorder, self.board,
+                               self.sinks, self.encoder, self.outputs, self.aircraft_links, self.stats,
+                               config.operator or _login_name())
+        self.lost: set[int] = set()
         self.created: dict[int, float] = {}  # sysid -> when first heard (a HEARTBEAT is not handled)
         self.warnings: list[str] = []
         self._router_warnings = 0  # how many of the router's warnings are in ``warnings``
@@ -194,9 +195,7 @@ class Monitor:
             await link.close()
         for out in self.outputs:
             await out.close()
-        if self.log is not None:
-            self.log.close()
-            self.log = None
+        self.out.close_log()
         if self.recorder is not None:
             self.recorder.close()
 
@@ -364,59 +363,17 @@ class Monitor:
 
     # ------------------------------------------------------------------ alarms out
     def emit(self, events: list[Event], recv_t: float | None = None) -> None:
-        """Log first, then show and send. ``recv_t``: when the packet that caused them arrived.
-
-        The records are in the log (flushed to the OS) before anything is shown or sent; the
-        fsync follows off the loop (``alarm_log``).
-        """
-        unix = self.clock()
-        if self.recorder is not None:  # the packets behind an alarm are on disk before it is
-            self.recorder.flush()
-        if self.log is not None:
-            self.log.write_events(events, unix)
-        self._release(events, recv_t, unix)
-        if self.log is not None:
-            self.log.sync_soon()
-
-    def _release(self, events: list[Event], recv_t: float | None, unix: float) -> None:
-        """Show and send events already in the log."""
-        for ev in events:
-            self.board.apply(ev, unix)
-            for s in self.sinks:
-                try:
-                    s(ev)
-                except Exception:
-                    self.stats.handle_errors += 1
-            if should_send(ev):
-                data = self.encoder.statustext(ev)
-                for link in self.aircraft_links.get(ev.sysid, ()):
-                    link.send(data, ev.sysid)
-                for out in self.outputs:
-                    out.send(data)
-                self.stats.statustext_sent += 1
-                if recv_t is not None and self._real_clock:
-                    self.stats.latencies.append(time.time() - recv_t)
+        """Log first, then show and send (``alarm_out.AlarmOutput.emit``)."""
+        self.out.emit(events, recv_t)
 
     def acknowledge(self, index: int | None = None) -> list[AlarmEntry]:
-        """The operator acknowledges alarm ``index`` (1-based as listed) or all: the bell stops,
-        each acknowledgement is logged with who and when, and a latched alarm whose condition
-        has cleared clears (the alarm manager decides, ``PipelineAlarms.acknowledge``)."""
-        unix = self.clock()
-        t_rel = unix - self.t0
-        done = self.board.acknowledge(index, unix)
-        released: list[Event] = []
-        for e in done:
-            ac = self.router.aircraft.get(e.sysid)
-            if self.log is not None:
-                self.log.write(ack_record(e, t_rel, unix, ac.t if ac else math.nan, self.operator))
-            pa = ac.alarms.get(e.pipeline) if ac is not None else None
-            if pa is not None:
-                released += pa.acknowledge(e.fault, e.sensor, ac.t, t_rel)
-        if released:
-            self.emit(released)
-        elif done and self.log is not None:
-            self.log.sync_now()
-        return done
+        """The operator acknowledges alarm ``index`` (1-based as listed) or all
+        (``alarm_out.AlarmOutput.acknowledge``)."""
+        return self.out.acknowledge(index, self.t0, self.router.aircraft.get)
+
+    @property
+    def log(self) -> DurableAlarmLog | None:
+        return self.out.log
 
     def _print_warning(self, w: str) -> None:
         for s in self.sinks:

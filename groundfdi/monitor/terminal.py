@@ -11,25 +11,30 @@ from typing import Any
 from rich.console import Console
 
 STATUS_S = 10.0  # headless: how often a link's drop counters are printed, when they changed
+STATE_S = 1.0  # headless: how often the links' states are looked at
 
 
 async def _status_lines(mon: Any, console: Console) -> None:
-    """Headless: a line when a link's state changes (a tcp server gone, connected again), and one
-    per link whose drops changed in the last ``STATUS_S``."""
+    """Headless: a line when a link's state changes (a tcp server gone, connected again; looked at
+    every ``STATE_S``), and one per link whose drops changed in the last ``STATUS_S``."""
+    loop = asyncio.get_running_loop()
     last: dict[int, int] = {}
     state = {i: lk.state for i, lk in enumerate(mon.links)}
-    ticks = 0
+    next_drops = loop.time() + STATUS_S
     while True:
-        await asyncio.sleep(1.0)
-        ticks += 1
+        await asyncio.sleep(min(STATE_S, STATUS_S))
         for i, lk in enumerate(mon.links):
             if lk.state != state[i]:
                 console.print(f"{lk.url}: {lk.state or 'connected again'}", highlight=False)
                 state[i] = lk.state
+        if loop.time() < next_drops:
+            continue
+        next_drops += STATUS_S
+        for i, lk in enumerate(mon.links):
             c = lk.counters
-            if ticks % int(STATUS_S) == 0 and c.dropped != last.get(i, 0):
+            if c.dropped != last.get(i, 0):
                 console.print(f"{lk.describe()}: {c.summary()}", highlight=False)
-                last[i] = c.dropped
+            last[i] = c.dropped
 
 
 def load_config(path: str | None) -> Any:
