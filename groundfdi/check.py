@@ -64,6 +64,7 @@ class LogResult:
     wall_s: float = 0.0
     error: str = ""
     wrong_counts: list[str] = field(default_factory=list)  # "vehicle_reboot: 2, expected 1"
+    judged: bool = True  # False: no truth file (only ``fleet check`` replays such a log)
 
     @property
     def passed(self) -> bool:
@@ -128,21 +129,34 @@ def _standing_at(ev: dict[str, Any], events: list[dict[str, Any]], t: float) -> 
     return True
 
 
-def check_log(log: Path, airframe: str | None = None, config: str | Path | None = None) -> LogResult:
+def check_log(log: Path, airframe: str | None = None, config: str | Path | None = None,
+              overrides: dict[str, Any] | None = None) -> LogResult:
+    return check_replay(log, airframe, config, overrides)[0]
+
+
+def check_replay(log: Path, airframe: str | None = None, config: str | Path | None = None,
+                 overrides: dict[str, Any] | None = None,
+                 require_truth: bool = True) -> tuple[LogResult, dict[str, Any] | None]:
+    """``check_log`` with the replay report (None when the log could not be replayed);
+    ``overrides`` (dotted profile keys -> values) go to ``replay``. Without ``require_truth`` a
+    log with no truth file is replayed and judged on nothing (``LogResult.judged`` false)."""
     res = LogResult(str(log))
     try:
-        truth = load_truth(truth_path(log))
-        rr = replay(log, airframe=airframe, config=config)
+        judged = require_truth or truth_path(log).is_file()
+        truth = load_truth(truth_path(log)) if judged else []
+        rr = replay(log, airframe=airframe, config=config, overrides=overrides)
     except (NoRecordsError, SourceError) as e:  # their message names the log
         res.error = str(e)
-        return res
+        return res, None
     except Exception as e:  # a broken log or truth file is a failed check, not a crash
         res.error = f"{type(e).__name__}: {e}"
-        return res
+        return res, None
     res.wall_s = rr.report["wall_s"]
-    res.faults, res.false_alarms = compare(rr.events, truth)
-    res.wrong_counts = event_counts(rr.events, load_expected_events(truth_path(log)))
-    return res
+    res.judged = judged
+    if judged:
+        res.faults, res.false_alarms = compare(rr.events, truth)
+        res.wrong_counts = event_counts(rr.events, load_expected_events(truth_path(log)))
+    return res, rr.report
 
 
 def load_expected_events(path: str | Path) -> dict[str, int]:

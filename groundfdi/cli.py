@@ -216,6 +216,9 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("profile")
     v.set_defaults(fn=cmd_profile_check)
 
+    from .fleet import cli as fleet_cli  # imports Dask only when a fleet command runs
+
+    fleet_cli.add_commands(sub)
     try:
         from .monitor import cli as monitor_cli  # the live monitor and the demo
 

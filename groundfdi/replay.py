@@ -54,10 +54,12 @@ def replay(
     sinks: Iterable[Callable[[Event], None]] = (),
     progress: Callable[[int], None] | None = None,
     messages: Iterable[tuple[float, Any]] | None = None,
+    overrides: dict[str, Any] | None = None,
 ) -> ReplayResult:
-    """Replay ``log_path`` (a .tlog or any pymavlink connection string)."""
+    """Replay ``log_path`` (a .tlog or any pymavlink connection string); ``overrides`` (dotted
+    profile keys -> values, e.g. ``{"pipelines.airspeed.level_k": 1.4}``) are set on every profile."""
     cfg = config if isinstance(config, MonitorConfig) else load_monitor_config(config)
-    router = Router(cfg, airframe=airframe, record_series=record_series)
+    router = Router(cfg, airframe=airframe, record_series=record_series, overrides=overrides)
     if airframe is not None:
         router._profile(airframe)  # a broken --airframe is an error even if no aircraft is heard
     stats = ReadStats()

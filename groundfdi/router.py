@@ -43,7 +43,8 @@ class Router:
 
     def __init__(self, config: MonitorConfig | None = None, airframe: str | None = None,
                  record_series: bool = False,
-                 on_new: Callable[[Aircraft], None] | None = None) -> None:
+                 on_new: Callable[[Aircraft], None] | None = None,
+                 overrides: dict[str, Any] | None = None) -> None:
         self.config = config or MonitorConfig()
         self.airframe = airframe
         self.record_series = record_series
@@ -54,12 +55,18 @@ class Router:
         self.warnings: list[str] = []
         self.on_new = on_new
         self._profiles: dict[str, Profile] = {}
+        self.overrides = overrides or {}  # dotted profile keys set on every profile (profile.edit.load_variant)
         self._waiting: dict[int, float] = {}  # sysid -> receive time of its first message
 
     def _profile(self, name: str) -> Profile:
         p = self._profiles.get(name)
         if p is None:
-            p = self._profiles[name] = load_profile(name)
+            if self.overrides:
+                from .profile.edit import load_variant
+
+                p = self._profiles[name] = load_variant(name, self.overrides)
+            else:
+                p = self._profiles[name] = load_profile(name)
         return p
 
     def route(self, msg: Any, recv_t: float, t_rel: float) -> list[Event]:

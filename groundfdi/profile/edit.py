@@ -70,3 +70,24 @@ def _set_one(lines: list[str], table: str, key: str, rendered: str) -> list[str]
     while end > start + 1 and not lines[end - 1].strip():
         end -= 1
     return [*lines[:end], f"{key} = {rendered}", *lines[end:]]
+
+
+def load_variant(name_or_path: str | Path, values: dict[str, Any]) -> Any:
+    """The profile ``name_or_path`` with ``values`` (dotted keys -> values) set, loaded and
+    validated as a file would be (``set_values`` into a scratch copy); a ``pipelines.NAME.*``
+    key of a pipeline the profile does not run is left out (a sweep of one pipeline's
+    parameter leaves the other airframes as they are). The result keeps the original path."""
+    import dataclasses
+    import tempfile
+
+    from . import find_config, load_profile
+
+    base = load_profile(name_or_path)
+    own = {k: v for k, v in values.items()
+           if not (k.startswith("pipelines.") and k.split(".")[1] not in base.run)}
+    if not own:
+        return base
+    src = find_config(name_or_path)
+    with tempfile.TemporaryDirectory() as d:
+        prof = load_profile(set_values(src, Path(d) / src.name, own, note="variant"))
+    return dataclasses.replace(prof, path=base.path)

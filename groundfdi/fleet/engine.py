@@ -1,0 +1,97 @@
+"""The Dask side of ``groundfdi fleet``: the client, the map with its faults, the progress bar.
+
+``open_client`` connects to a scheduler (``--scheduler tcp://host:8786``: any Dask deployment,
+SSH, Kubernetes, a job queue) or starts a ``LocalCluster`` of process workers (one thread each:
+the replay is pure Python and holds the GIL). ``map_logs`` submits one task per job and yields
+each job's result once, in completion order: a task whose worker dies is re-run by the scheduler
+on another worker (``distributed.scheduler.allowed-failures`` times), and a task that raises, or
+that killed every worker it ran on, yields a ``TaskFailed`` with the message instead.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+
+@dataclass
+class TaskFailed:
+    """A task that ended in an exception (or a worker it killed every time): its message."""
+
+    message: str
+
+
+def open_client(scheduler: str | None = None, workers: int | None = None) -> Any:
+    """A ``distributed.Client`` on ``scheduler``, else on a new LocalCluster of ``workers``
+    process workers (default: one per core)."""
+    from distributed import Client, LocalCluster
+
+    if scheduler:
+        try:
+            return Client(scheduler, timeout="20s")
+        except (OSError, TimeoutError) as e:
+            raise ValueError(f"--scheduler {scheduler}: cannot connect ({e})") from None
+    if workers is not None and workers < 1:
+        raise ValueError(f"--workers must be at least 1, got {workers}")
+    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                           silence_logs=logging.ERROR)
+    return Client(cluster)
+
+
+def close_client(client: Any) -> None:
+    cluster = getattr(client, "cluster", None)
+    client.close()
+    if cluster is not None:
+        cluster.close()
+
+
+def _failure(fut: Any) -> TaskFailed:
+    try:
+        exc = fut.exception()
+    except Exception as e:  # the exception itself could not be brought back
+        exc = e
+    return TaskFailed(f"{type(exc).__name__}: {exc}")
+
+
+def map_logs(client: Any, fn: Callable[..., Any], jobs: Sequence[tuple[Any, tuple[Any, ...]]],
+             progress: Progress | None = None, label: str = "logs") -> Iterator[tuple[Any, Any]]:
+    """Run ``fn(*args)`` for each ``(key, args)`` of ``jobs`` on the cluster; yields ``(key,
+    result or TaskFailed)`` once per job as they finish. On an exception out of the loop
+    (Ctrl-C) the pending tasks are cancelled."""
+    from distributed import as_completed
+
+    if not jobs:
+        return
+    stamp = f"{time.time_ns():x}"
+    futures = {client.submit(fn, *args, key=f"groundfdi-{stamp}-{i}", pure=False): key
+               for i, (key, args) in enumerate(jobs)}
+    task = progress.add_task(label, total=len(jobs), rate="") if progress is not None else None
+    t0 = time.perf_counter()
+    done = 0
+    try:
+        for fut in as_completed(futures):
+            key = futures[fut]
+            result = fut.result() if fut.status == "finished" else _failure(fut)
+            fut.release()
+            done += 1
+            if progress is not None:
+                el = time.perf_counter() - t0
+                progress.update(task, completed=done, rate=f"{done / el:.1f} {label}/s" if el > 0 else "")
+            yield key, result
+    finally:
+        pending = [f for f in futures if not f.done()]
+        if pending:
+            client.cancel(pending)
+
+
+def fleet_progress(console: Console) -> Progress:
+    """The bar: count, throughput, elapsed and remaining time."""
+    return Progress(TextColumn("[progress.description]{task.description}"), BarColumn(), MofNCompleteColumn(),
+                    TextColumn("{task.fields[rate]}"), TimeElapsedColumn(), TimeRemainingColumn(),
+                    console=console, transient=False, disable=not console.is_terminal)
