@@ -44,8 +44,10 @@ def totals_table(rows: list[dict[str, Any]], wall_s: float) -> Table:
     t.add_row("logs", f"{len(logs)} ({len(judged)} with truth, {len(errors)} unreadable)")
     t.add_row("aircraft flights", str(sum(1 for r in rows if r["sysid"] >= 0)))
     t.add_row("flight hours", f"{hours:.2f} ({hours * 3600 / wall_s:.0f}x real time)" if wall_s > 0 else f"{hours:.2f}")
-    t.add_row("passed / failed", f"{len(judged) - len(failed & judged)} / [{'red' if failed else 'green'}]{len(failed)}[/]")
-    t.add_row("truth faults detected / missed", f"{sum(r['detected'] for r in rows)} / {sum(r['missed'] for r in rows)}")
+    colour = "red" if failed else "green"
+    t.add_row("passed / failed", f"{len(judged) - len(failed & judged)} / [{colour}]{len(failed)}[/]")
+    t.add_row("truth faults detected / missed",
+              f"{sum(r['detected'] for r in rows)} / {sum(r['missed'] for r in rows)}")
     t.add_row("detection delay s (median, max)",
               f"{statistics.median(delays):.1f}, {max(delays):.1f}" if delays else "")
     t.add_row("false alarms", str(sum(r["false_alarms"] for r in rows)))

@@ -21,7 +21,8 @@ COLUMNS: dict[str, str] = {
     "reboots": "int64", "pipeline_errors": "int64", "rates_hz": "string", "rejected_values": "string",
     "diagnosis_off": "string", "alarms": "string", "n_alarms": "int64", "truth_faults": "int64",
     "detected": "int64", "missed": "int64", "delays_s": "string", "false_alarms": "int64",
-    "false_alarm_events": "string", "wrong_counts": "string", "has_truth": "bool", "log_passed": "bool", "error": "string",
+    "false_alarm_events": "string", "wrong_counts": "string", "has_truth": "bool",
+    "log_passed": "bool", "error": "string",
     "wall_s": "float64",
 }
 #: the one column that depends on the machine, not the log (left out of "identical")
