@@ -4,7 +4,7 @@ cluster, rows written to the output as they come, ``--resume`` skipping what is 
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -34,9 +34,11 @@ def find_fleet_logs(paths: Sequence[str | Path]) -> list[Path]:
 
 def run_checks(client: Any, logs: Sequence[Path], out: Path | None, airframe: str | None = None,
                config: str | None = None, variants: dict[str, dict[str, Any]] | None = None,
-               resume: bool = False, console: Console | None = None) -> list[dict[str, Any]]:
+               resume: bool = False, console: Console | None = None,
+               task: Callable[..., list[dict[str, Any]]] = check_task) -> list[dict[str, Any]]:
     """Check every log under every variant (name -> profile overrides; default one, unnamed, of
-    none); returns all rows (those kept by ``resume`` included), sorted, as written to ``out``."""
+    none) with ``task`` (``check_task``'s signature); returns all rows (those kept by ``resume``
+    included), sorted, as written to ``out``."""
     variants = variants if variants is not None else {"": {}}
     rows: dict[tuple[str, str], list[dict[str, Any]]] = {}
     if resume and out is not None and out.is_file():
@@ -54,7 +56,7 @@ def run_checks(client: Any, logs: Sequence[Path], out: Path | None, airframe: st
 
     with fleet_progress(console or Console(stderr=True)) as prog:
         try:
-            for key, result in map_logs(client, check_task, jobs, prog):
+            for key, result in map_logs(client, task, jobs, prog):
                 if isinstance(result, TaskFailed):
                     result = error_rows(key[1], result.message, key[0])
                 rows[key] = result  # keyed: a task the scheduler re-ran is still one log's rows
