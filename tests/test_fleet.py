@@ -169,3 +169,48 @@ def test_monitor_and_replay_do_not_import_dask_or_pyarrow():
     env = {**os.environ, "PYTHONPATH": str(Path(__file__).parent.parent)}
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True)
     assert out.stdout.strip() == "[]"
+
+
+def test_sweep_scores_each_variant_and_draws_its_point(client, corpus, tmp_path):
+    from groundfdi.fleet.sweep import score
+
+    out, png = tmp_path / "s.parquet", tmp_path / "s.png"
+    args = ["fleet", "sweep", str(corpus), "--airframe", HEALTH, "--scheduler", client.scheduler.address,
+            "--set", "pipelines.health.frozen_after_s=2,8", "--out", str(out), "--plot", str(png)]
+    assert main(args) == 0
+    rows = store.read_rows(out)
+    assert {r["variant"] for r in rows} == {"health.frozen_after_s=2", "health.frozen_after_s=8"}  # as given
+    fast, slow = score(rows, ["health.frozen_after_s=2", "health.frozen_after_s=8"])
+    assert fast["faults"] == slow["faults"] == 2 and fast["detection_rate"] == slow["detection_rate"] == 1.0
+    # the frozen pitot is flagged frozen_after_s after its last change: 6 s later (one 25 Hz sample of slack)
+    assert abs(slow["delay_median_s"] - fast["delay_median_s"] - 6.0) < 0.1
+    assert fast["false_alarms"] == slow["false_alarms"] == 1  # d_false's frozen pitot, listed in no truth
+    assert fast["false_per_hour"] == pytest.approx(1 / fast["hours"])
+    assert png.stat().st_size > 10_000
+
+
+def test_sweep_arguments_are_checked_before_any_task(corpus, tmp_path):
+    from groundfdi.fleet.sweep import grid, parse_sets
+
+    assert list(grid(parse_sets(["pipelines.a.x=1,2", "pipelines.b.y=true"]))) == ["a.x=1 b.y=true",
+                                                                                     "a.x=2 b.y=true"]
+    with pytest.raises(ValueError, match="not a TOML value"):
+        parse_sets(["pipelines.a.x=1,abc"])
+    base = ["fleet", "sweep", str(corpus), "--airframe", HEALTH, "--out", str(tmp_path / "x.parquet")]
+    assert main([*base, "--set", "pipelines.airspeed.level_k=1.4"]) == 2  # the profile runs no airspeed
+    assert main([*base, "--set", "pipelines.health.no_such_key=1"]) == 2
+
+
+def test_fleet_calibrate_is_calibrate(client, tmp_path, capsys):
+    """The airdata calibration map-reduced on the workers writes what ``calibrate`` writes (the
+    golden file holds ``calibrate``'s output on the same log, tests/test_golden.py)."""
+    import json
+
+    root = Path(__file__).parent.parent
+    want = json.loads((root / "tests" / "data" / "golden" / "calibration.json").read_text())["airdata"]
+    out = tmp_path / "citation.toml"
+    assert main(["fleet", "calibrate", "--pipeline", "airdata", "--profile", str(root / "configs" / "citation.toml"),
+                 str(root / "replay_logs" / "airdata_nominal.tlog"), "--out", str(out),
+                 "--scheduler", client.scheduler.address]) == 0
+    assert out.read_text() == want["profile"]
+    assert want["report"] in capsys.readouterr().out

@@ -1,18 +1,32 @@
 """Calibration of pipelines on fault-free logs (``groundfdi calibrate --pipeline NAME``).
 
 One module per pipeline, each registering its ``calibrate(logs, profile_path, out_path,
-pfa_per_hour) -> report`` with ``@register(name)``: it fits the pipeline's thresholds and writes
-them into a copy of the profile. Calibration reads logs as replay does and drives the pipelines
-through ``driver.py``; the pipelines themselves know nothing of logs or profile files.
+pfa_per_hour, mapper=serial_map) -> report`` with ``@register(name)``: it fits the pipeline's
+thresholds and writes them into a copy of the profile. Calibration reads logs as replay does and
+drives the pipelines through ``driver.py``; the pipelines themselves know nothing of logs or
+profile files.
+
+Each calibration is a map-reduce: a per-log function (replay one log, reduce it to the
+statistics the fit needs) mapped over the logs by ``mapper``, then the pooled fit on the
+results. ``groundfdi calibrate`` maps in this process (``serial_map``), ``groundfdi fleet
+calibrate`` on Dask workers: the same two functions either way.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
-Calibrator = Callable[[list[Path], Path, Path, float], str]
+#: ``mapper(fn, [args, ...])`` -> ``[fn(*args), ...]`` in the order of the arguments
+Mapper = Callable[[Callable[..., Any], Sequence[tuple[Any, ...]]], list[Any]]
+Calibrator = Callable[..., str]  # (logs, profile_path, out_path, pfa_per_hour, mapper=serial_map) -> report
+
+
+def serial_map(fn: Callable[..., Any], args: Sequence[tuple[Any, ...]]) -> list[Any]:
+    """The mapper of ``groundfdi calibrate``: one log after another, in this process."""
+    return [fn(*a) for a in args]
 
 REGISTRY: dict[str, Calibrator] = {}
 
@@ -47,30 +61,35 @@ MIN_HOURS = 1.0
 RULE_OF_THREE = -math.log(0.05)
 
 
-def check_logs(logs: list[Path], pfa_per_hour: float) -> tuple[float, list[str]]:
-    """(hours of log, lines to print) for calibration input; a log whose truth file lists a
-    fault is refused (ValueError naming it): calibration fits what fault-free looks like."""
+def log_hours(log: Path) -> float:
+    """Hours of record time in ``log``; a log whose truth file lists a fault is refused
+    (ValueError naming it): calibration fits what fault-free looks like."""
     from ..check import load_truth
     from ..errors import NoRecordsError
     from ..sim import truth_path
     from ..telemetry.tlog import ReadStats, read_tlog
 
+    truth = truth_path(log)
+    if truth.is_file():
+        faults = load_truth(truth)
+        if faults:
+            names = ", ".join(sorted({str(f["fault"]) for f in faults}))
+            raise ValueError(f"{log}: its truth file {truth.name} lists {len(faults)} fault(s) ({names}); "
+                             "calibrate takes fault-free logs only")
+    first = last = None
+    for t, _m in read_tlog(log, ReadStats()):
+        first = t if first is None else first
+        last = t
+    if first is None or last is None:
+        raise NoRecordsError(f"no MAVLink records in {log}")
+    return (last - first) / 3600.0
+
+
+def check_logs(logs: list[Path], pfa_per_hour: float, mapper: Mapper = serial_map) -> tuple[float, list[str]]:
+    """(hours of log, lines to print) for calibration input (``log_hours`` of each log)."""
     hours = 0.0
-    for log in logs:
-        truth = truth_path(log)
-        if truth.is_file():
-            faults = load_truth(truth)
-            if faults:
-                names = ", ".join(sorted({str(f["fault"]) for f in faults}))
-                raise ValueError(f"{log}: its truth file {truth.name} lists {len(faults)} fault(s) ({names}); "
-                                 "calibrate takes fault-free logs only")
-        first = last = None
-        for t, _m in read_tlog(log, ReadStats()):
-            first = t if first is None else first
-            last = t
-        if first is None:
-            raise NoRecordsError(f"no MAVLink records in {log}")
-        hours += (last - first) / 3600.0
+    for h in mapper(log_hours, [(log,) for log in logs]):
+        hours += h
     lines = [f"calibrating on {len(logs)} log(s), {hours:.2f} h: with no false alarm in them the rate is shown "
              f"below {RULE_OF_THREE / hours if hours > 0 else math.inf:.3g} per hour (95 %); the target "
              f"{pfa_per_hour:g} per hour rests on the fitted tails beyond that"]

@@ -5,11 +5,12 @@ from __future__ import annotations
 
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from ..pipelines.airdata import SERIES_SUFFIX, AirdataParams
-from . import register
+from . import Mapper, register, serial_map
 from .driver import record_log
 
 
@@ -44,11 +45,28 @@ def fit_thresholds(
     return T, eta
 
 
+def log_statistics(log: Path, probe: Any) -> tuple[np.ndarray, np.ndarray, float, float] | None:
+    """One log's part of the fit: (C_ii (n, 3), Delta C_ii (n, 3), seconds, median step) over the
+    samples with the filter in its normal mode, replayed with ``probe``; None if it has too few."""
+    s = record_log(log, probe).series.get("airdata")
+    if not s or "C_V" not in s:
+        return None
+    ok = (s["mode"] >= 1) & np.isfinite(s["C_V"])
+    if ok.sum() < 10:
+        return None
+    t = s["t"][ok]
+    return (np.column_stack([s["C_V"][ok], s["C_alpha"][ok], s["C_beta"][ok]]),
+            np.column_stack([s["dC_V"][ok], s["dC_alpha"][ok], s["dC_beta"][ok]]),
+            float(t[-1] - t[0]), float(np.median(np.diff(t))))
+
+
 @register("airdata")
-def calibrate(logs: list[Path], profile_path: Path, out_path: Path, pfa_per_hour: float) -> str:
+def calibrate(logs: list[Path], profile_path: Path, out_path: Path, pfa_per_hour: float,
+              mapper: Mapper = serial_map) -> str:
     """Fit ``threshold`` (T) and ``eta`` of ``[pipelines.airdata]`` to fault-free ``logs`` replayed
     with ``profile_path`` (FDI switched off, so the filter runs its normal UKF update throughout),
-    write the calibrated profile to ``out_path``; returns a summary."""
+    write the calibrated profile to ``out_path``; returns a summary. ``log_statistics`` of each log
+    goes through ``mapper``; the pooled fit is ``fit_thresholds``."""
     from ..profile import load_profile
     from ..profile.edit import set_values
 
@@ -59,21 +77,11 @@ def calibrate(logs: list[Path], profile_path: Path, out_path: Path, pfa_per_hour
     # collect C with the FDI switched off, so that no (false) flag changes the filter's updates
     probe = replace(prof, run=["airdata"], pipelines={**prof.pipelines,
                                                       "airdata": replace(params, threshold=[1e30, 1e30, 1e30])})
-    Cs, dCs, seconds, dts = [], [], 0.0, []
-    for log in logs:
-        s = record_log(log, probe).series.get("airdata")
-        if not s or "C_V" not in s:
-            continue
-        ok = (s["mode"] >= 1) & np.isfinite(s["C_V"])
-        if ok.sum() < 10:
-            continue
-        t = s["t"][ok]
-        Cs.append(np.column_stack([s["C_V"][ok], s["C_alpha"][ok], s["C_beta"][ok]]))
-        dCs.append(np.column_stack([s["dC_V"][ok], s["dC_alpha"][ok], s["dC_beta"][ok]]))
-        seconds += float(t[-1] - t[0])
-        dts.append(float(np.median(np.diff(t))))
-    if not Cs:
+    stats = [x for x in mapper(log_statistics, [(log, probe) for log in logs]) if x is not None]
+    if not stats:
         raise ValueError("calibrate: no airdata series in the logs (is the profile's airdata running?)")
+    Cs, dCs = [x[0] for x in stats], [x[1] for x in stats]
+    seconds, dts = sum(x[2] for x in stats), [x[3] for x in stats]
     C, dC = np.vstack(Cs), np.vstack(dCs)
     T, eta = fit_thresholds(C, dC, seconds / 3600.0, pfa_per_hour, params.window, float(np.median(dts)))
     note = (f"calibrated on {len(logs)} fault-free log(s), {seconds / 3600:.2f} h, "

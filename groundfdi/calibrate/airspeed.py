@@ -28,7 +28,7 @@ from ..methods.weibull_threshold import (
     weather_factor,
 )
 from ..pipelines.airspeed import RESIDUALS, AirspeedParams, AirspeedPipeline
-from . import register
+from . import Mapper, register, serial_map
 from .driver import SignalStream, record_log, run_stream
 
 
@@ -297,13 +297,28 @@ def calibrate_runs(run: Runner, flight_scales: Callable[[], list[float]], base: 
     return CalibrationResult(values, "\n".join(lines), per_flight)
 
 
+def log_series(log: Path, profile: Any, prm: AirspeedParams, with_scale: bool) -> tuple[dict[str, np.ndarray],
+                                                                                      list[float]]:
+    """One log's part of a calibration pass: the airspeed pipeline's series the fits read (``t``
+    and ``_CAL_SERIES``) replayed with ``prm``, and with ``with_scale`` the pitot scale of each of
+    its boots (``_flight_scale``)."""
+    prof = replace(profile, run=["airspeed"], pipelines={**profile.pipelines, "airspeed": prm})
+    rec = record_log(log, prof, FLIGHT_SCALE_SIGNALS if with_scale else ())
+    s = rec.series["airspeed"]
+    ias = profile.telemetry.airspeed_kind == "IAS"
+    scales = [_flight_scale(st, ias) for st in rec.signals] if with_scale else []
+    return {k: s[k] for k in ("t", *_CAL_SERIES) if k in s}, scales
+
+
 @register("airspeed")
-def calibrate(logs: list[Path], profile_path: Path, out_path: Path, pfa_per_hour: float) -> str:
+def calibrate(logs: list[Path], profile_path: Path, out_path: Path, pfa_per_hour: float,
+              mapper: Mapper = serial_map) -> str:
     """Fit the airspeed pipeline on fault-free ``logs`` and write a calibrated copy of the profile.
 
     The whitening filters, the initial pitot scale and drag parameter, the Weibull
     thresholds (44) (with the weather law), and the reset ellipse (48) are fitted;
     every other line of the profile, comments included, is kept. Returns the report.
+    Each pass maps ``log_series`` over the logs with ``mapper``; ``calibrate_runs`` pools.
     """
     from ..profile import load_profile
     from ..profile.edit import set_values
@@ -314,18 +329,17 @@ def calibrate(logs: list[Path], profile_path: Path, out_path: Path, pfa_per_hour
     if len(logs) < MIN_LOGS:
         raise ValueError(f"calibrate --pipeline airspeed needs at least {MIN_LOGS} fault-free logs, got {len(logs)}: "
                          "the level envelope m0 + m1 s is fitted through one maximum per flight")
-    signals: list[SignalStream] = []
+    scales: list[float] = []
+    first = [True]
 
     def run(prm: AirspeedParams) -> list[dict[str, np.ndarray]]:
-        prof = replace(profile, run=["airspeed"], pipelines={**profile.pipelines, "airspeed": prm})
-        recs = [record_log(log, prof, () if signals else FLIGHT_SCALE_SIGNALS) for log in logs]
-        if not signals:
-            signals.extend(st for r in recs for st in r.signals)
-        return [r.series["airspeed"] for r in recs]
+        out = mapper(log_series, [(log, profile, prm, first[0]) for log in logs])
+        if first[0]:
+            scales.extend(a for _s, sc in out for a in sc)
+            first[0] = False
+        return [series for series, _sc in out]
 
-    ias = profile.telemetry.airspeed_kind == "IAS"
-    res = calibrate_runs(run, lambda: [_flight_scale(st, ias) for st in signals], profile.pipelines["airspeed"],
-                         pfa_per_hour)
+    res = calibrate_runs(run, lambda: scales, profile.pipelines["airspeed"], pfa_per_hour)
     set_values(profile_path, out_path, res.values, note=f"calibrated on {len(logs)} logs")
     load_profile(out_path)  # the written profile must load (and pass the gain bound)
     return res.report

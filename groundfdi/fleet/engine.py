@@ -39,7 +39,7 @@ def open_client(scheduler: str | None = None, workers: int | None = None) -> Any
             raise ValueError(f"--scheduler {scheduler}: cannot connect ({e})") from None
     if workers is not None and workers < 1:
         raise ValueError(f"--workers must be at least 1, got {workers}")
-    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
+    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0",
                            silence_logs=logging.ERROR)
     return Client(cluster)
 
@@ -95,3 +95,20 @@ def fleet_progress(console: Console) -> Progress:
     return Progress(TextColumn("[progress.description]{task.description}"), BarColumn(), MofNCompleteColumn(),
                     TextColumn("{task.fields[rate]}"), TimeElapsedColumn(), TimeRemainingColumn(),
                     console=console, transient=False, disable=not console.is_terminal)
+
+
+def cluster_mapper(client: Any, progress: Progress | None = None) -> Callable[..., list[Any]]:
+    """A ``calibrate.Mapper`` on the cluster: ``fn(*args)`` per argument tuple on the workers,
+    results in the order of the arguments; a failed task is a ValueError naming its first
+    argument (the log), as the serial map would have raised it."""
+
+    def mapper(fn: Callable[..., Any], args: Sequence[tuple[Any, ...]]) -> list[Any]:
+        out: list[Any] = [None] * len(args)
+        label = getattr(fn, "__name__", "tasks").replace("_", " ")
+        for i, result in map_logs(client, fn, [(i, a) for i, a in enumerate(args)], progress, label):
+            if isinstance(result, TaskFailed):
+                raise ValueError(f"{args[i][0]}: {result.message}")
+            out[i] = result
+        return out
+
+    return mapper

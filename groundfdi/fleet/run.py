@@ -19,17 +19,17 @@ CHECKPOINT_S = 10.0
 
 
 def find_fleet_logs(paths: Sequence[str | Path]) -> list[Path]:
-    """Every ``*.tlog`` under the directories of ``paths`` (recursively) and every file named,
-    sorted and once each; with or without a truth file beside it."""
-    logs: set[Path] = set()
+    """The logs of ``paths`` in their order, once each: a file as named, a directory's ``*.tlog``
+    (recursively, sorted); with or without a truth file beside them."""
+    logs: dict[Path, None] = {}
     for p in map(Path, paths):
         if p.is_dir():
-            logs.update(p.rglob("*.tlog"))
+            logs.update(dict.fromkeys(sorted(p.rglob("*.tlog"))))
         elif p.is_file():
-            logs.add(p)
+            logs[p] = None
         else:
             raise FileNotFoundError(f"{p}: no such log or directory")
-    return sorted(logs)
+    return list(logs)
 
 
 def run_checks(client: Any, logs: Sequence[Path], out: Path | None, airframe: str | None = None,
