@@ -4,17 +4,19 @@
 
 Writes ``--flights`` seeded simulated flights (the seven vireo scenarios in turn, seed = the
 flight's index: 70-110 s each, with their truth files) into a temporary directory, then times
-on the same corpus, in the same run:
+three ways of checking them, in the same run and interleaved (the corpus in rounds of
+``--round`` logs; in each round the three take turns, in a rotating order, so a change of the
+shared machine's load falls on all three alike):
 
 - serial: ``check_task`` on every log one after another in this process (the serial ``check``
   loop, plus the row building);
-- ``run_checks`` on a LocalCluster of 1, then 2 process workers (cluster start not included,
-  timed apart);
+- ``run_checks`` on a LocalCluster of 1 and on one of 2 process workers (both started before,
+  their start timed apart);
 - the scheduler's round trip per task: ``map_logs`` of a task that does nothing, 2 workers.
 
 Figures: speed-up T_serial / T_n, parallel efficiency T_serial / (n T_n), overhead per task
-(T_1 - T_serial) / flights; the rows of the three runs are checked identical (wall time aside).
-The load average before and after is printed: the machine's 2 cores are shared.
+(T_1 - T_serial) / flights; the rows of the three are checked identical (wall time aside). The
+load average at each round is printed: the machine's 2 cores are shared.
 """
 
 from __future__ import annotations
@@ -55,44 +57,56 @@ def stable(rows: list[dict]) -> list[dict]:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--flights", type=int, default=200)
+    ap.add_argument("--round", type=int, default=25, help="logs per round of the three runs")
     ap.add_argument("--update-docs", action="store_true")
     a = ap.parse_args()
-    load0 = os.getloadavg()
+    loads = [os.getloadavg()[0]]
     with tempfile.TemporaryDirectory() as tmp:
         t = time.perf_counter()
         logs = corpus(Path(tmp), a.flights)
         gen_s = time.perf_counter() - t
-        t = time.perf_counter()
-        serial = sort_rows(r for log in logs for r in check_task(str(log)))
-        t_serial = time.perf_counter() - t
-        hours = sum({r["log"]: r["duration_s"] for r in serial}.values()) / 3600
-        print(f"{len(logs)} flights, {hours:.2f} h (written in {gen_s:.0f} s); serial {t_serial:.1f} s", flush=True)
-        times, starts, same = {}, {}, True
+        clients, starts = {}, {}
         for n in (1, 2):
             t = time.perf_counter()
-            client = open_client(workers=n)
-            client.wait_for_workers(n)
+            clients[n] = open_client(workers=n)
+            clients[n].wait_for_workers(n)
             starts[n] = time.perf_counter() - t
-            try:
-                t = time.perf_counter()
-                rows = run_checks(client, logs, None)
-                times[n] = time.perf_counter() - t
-                if n == 2:
+        times = {"serial": 0.0, 1: 0.0, 2: 0.0}
+        rows: dict = {k: [] for k in times}
+        modes = list(times)
+        try:
+            for i in range(0, len(logs), a.round):
+                part = logs[i:i + a.round]
+                loads.append(os.getloadavg()[0])
+                k = (i // a.round) % 3
+                for mode in modes[k:] + modes[:k]:
                     t = time.perf_counter()
-                    for _ in map_logs(client, _noop, [(i, (i,)) for i in range(len(logs))]):
-                        pass
-                    noop_s = (time.perf_counter() - t) / len(logs)
-            finally:
-                close_client(client)
-            same = same and stable(rows) == stable(serial)
-            print(f"{n} worker(s): {times[n]:.1f} s (cluster start {starts[n]:.1f} s)", flush=True)
-    load1 = os.getloadavg()
+                    if mode == "serial":
+                        rows[mode] += [r for log in part for r in check_task(str(log))]
+                    else:
+                        rows[mode] += run_checks(clients[mode], part, None)
+                    times[mode] += time.perf_counter() - t
+                print(f"{i + len(part)} logs: " + ", ".join(f"{m} {v:.1f} s" for m, v in times.items())
+                      + f" (load {loads[-1]:.2f})", flush=True)
+            t = time.perf_counter()
+            for _ in map_logs(clients[2], _noop, [(i, (i,)) for i in range(len(logs))]):
+                pass
+            noop_s = (time.perf_counter() - t) / len(logs)
+        finally:
+            for c in clients.values():
+                close_client(c)
+    loads.append(os.getloadavg()[0])
+    serial = sort_rows(rows["serial"])
+    same = all(stable(sort_rows(rows[n])) == stable(serial) for n in (1, 2))
+    t_serial = times["serial"]
+    hours = sum({r["log"]: r["duration_s"] for r in serial}.values()) / 3600
     over = (times[1] - t_serial) / len(logs)
-    passed = sum(1 for r in serial if r["log_passed"])
+    passed = len({r["log"] for r in serial if r["log_passed"]})
     body = (
-        f"{len(logs)} simulated vireo flights ({hours:.2f} h of flight, {passed} passing their truth check), "
-        f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores shared with other work: load "
-        f"average {load0[0]:.2f} before, {load1[0]:.2f} after (the run niced).\n\n"
+        f"{len(logs)} simulated vireo flights ({hours:.2f} h of flight, written in {gen_s:.0f} s; {passed} pass their "
+        f"truth check), {platform.machine()}, {os.cpu_count()} cores shared with other work: load average "
+        f"{min(loads):.1f} to {max(loads):.1f} during the run (niced), so the three runs are interleaved in rounds "
+        f"of {a.round} logs.\n\n"
         "| run | wall s | speed-up | parallel efficiency | flight h per wall h |\n|---|---|---|---|---|\n"
         f"| serial loop (baseline, same run) | {t_serial:.1f} | 1.00 | - | {hours * 3600 / t_serial:.0f} |\n"
         + "".join(f"| fleet check, {n} worker{'s' if n > 1 else ''} | {times[n]:.1f} | {t_serial / times[n]:.2f} | "

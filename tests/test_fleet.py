@@ -214,3 +214,16 @@ def test_fleet_calibrate_is_calibrate(client, tmp_path, capsys):
                  "--scheduler", client.scheduler.address]) == 0
     assert out.read_text() == want["profile"]
     assert want["report"] in capsys.readouterr().out
+
+
+def test_a_variant_sets_its_keys_where_the_pipeline_runs_and_keeps_the_path():
+    from groundfdi.profile import ProfileError, load_profile
+    from groundfdi.profile.edit import load_variant
+
+    base = load_profile("banshee")
+    v = load_variant("banshee", {"pipelines.airspeed.level_k": 1.4, "pipelines.elevons.window": 3})
+    assert v.pipelines["airspeed"].level_k == 1.4 != base.pipelines["airspeed"].level_k
+    assert v.path == base.path and "elevons" not in v.run
+    assert load_variant("vireo", {"pipelines.airspeed.level_k": 1.4}) == load_profile("vireo")
+    with pytest.raises(ProfileError):
+        load_variant("banshee", {"pipelines.airspeed.level_k": -1.0})
