@@ -39,16 +39,16 @@ def corpus(tmp_path_factory) -> Path:
     truth does not list), a log without truth, a file that is no log."""
     d = tmp_path_factory.mktemp("fleet")
     specs = {
-        "a_frozen": (Flight(duration=50, freeze_airspeed_at=25.0, seed=1), [_frozen(25.0)]),
-        "b_ok": (Flight(duration=40, seed=2), []),
-        "c_two_ok": (Flight(duration=40, sysids=(1, 2), seed=3), []),
-        "d_false": (Flight(duration=40, freeze_airspeed_at=20.0, seed=4), []),
-        "e_frozen_late": (Flight(duration=60, freeze_airspeed_at=40.0, seed=5), [_frozen(40.0)]),
+        "a_frozen": (Flight(duration=35, freeze_airspeed_at=15.0, seed=1), [_frozen(15.0)]),
+        "b_ok": (Flight(duration=25, seed=2), []),
+        "c_two_ok": (Flight(duration=25, sysids=(1, 2), seed=3), []),
+        "d_false": (Flight(duration=25, freeze_airspeed_at=10.0, seed=4), []),
+        "e_frozen_late": (Flight(duration=40, freeze_airspeed_at=25.0, seed=5), [_frozen(25.0)]),
     }
     for name, (flight, faults) in specs.items():
         write_truth(write_flight(d / f"{name}.tlog", flight).with_suffix(".truth.json"), faults)
     (d / "sub").mkdir()
-    write_flight(d / "sub" / "f_no_truth.tlog", Flight(duration=30, seed=6))
+    write_flight(d / "sub" / "f_no_truth.tlog", Flight(duration=20, seed=6))
     (d / "g_garbage.tlog").write_bytes(b"not a log at all\n" * 50)
     write_truth(d / "g_garbage.truth.json", [])
     return d

@@ -42,8 +42,11 @@ def _logs(paths: list[str]) -> list[Path]:
 
 
 def _client(a: argparse.Namespace) -> Any:
+    from .engine import open_client
+
     try:
-        from .engine import open_client
+        import distributed  # noqa: F401
+        import pyarrow  # noqa: F401
     except ImportError as e:
         raise SystemExit(f"fleet: needs the fleet extra (pip install 'groundfdi[fleet]'): {e}") from None
     return open_client(a.scheduler, a.workers)
