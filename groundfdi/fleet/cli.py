@@ -30,6 +30,11 @@ def _validate(a: argparse.Namespace) -> None:
     if a.airframe:
         load_profile(a.airframe)
     load_monitor_config(a.config)
+    # a path goes to the workers absolute (they need not share the working directory); a name stays a name
+    if a.airframe and Path(a.airframe).is_file():
+        a.airframe = str(Path(a.airframe).resolve())
+    if a.config:
+        a.config = str(Path(a.config).resolve())
 
 
 def _logs(paths: list[str]) -> list[Path]:
