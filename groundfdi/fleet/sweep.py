@@ -131,18 +131,28 @@ def plot_curve(scores: list[dict[str, Any]], path: str | Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from ..calibrate import RULE_OF_THREE
+
     fig, ax = plt.subplots(figsize=(7, 5))
     xs = [s["delay_median_s"] for s in scores]
     ys = [s["false_per_hour"] for s in scores]
     ax.plot(xs, ys, "o-", color="tab:blue")
-    for s, x, y in zip(scores, xs, ys, strict=True):
-        ax.annotate(f"{s['variant']}\n{s['detected']}/{s['faults']} detected", (x, y), textcoords="offset points",
-                    xytext=(6, 6), fontsize=8)
+    for i, (s, x, y) in enumerate(zip(scores, xs, ys, strict=True)):
+        label = " ".join(k.rsplit(".", 1)[-1] + "=" + v for k, v in (part.split("=", 1)  # level_k=1.4
+                                                                      for part in s["variant"].split(" ")))
+        ax.annotate(f"{label}\n{s['detected']}/{s['faults']} detected", (x, y), textcoords="offset points",
+                    xytext=(6, 8) if i % 2 == 0 else (6, -26), fontsize=8)
     hours = max((s["hours"] for s in scores), default=0.0)
+    if hours > 0:  # no false alarm in H hours shows the rate below 3 / H per hour (95 %), not zero
+        ax.axhline(RULE_OF_THREE / hours, ls="--", lw=0.8, color="grey")
+        ax.annotate(f"0 in {hours:.2f} h: rate < {RULE_OF_THREE / hours:.2f}/h (95 %)", (0.99, RULE_OF_THREE / hours),
+                    xycoords=("axes fraction", "data"), textcoords="offset points", xytext=(0, 3), fontsize=7,
+                    color="grey", ha="right")
     ax.set_xlabel("median detection delay [s]")
     ax.set_ylabel("false alarms per flight hour [1/h]")
-    ax.set_title(f"operating curve: {len(scores)} variants over {scores[0]['logs'] if scores else 0} logs, "
-                 f"{hours:.2f} flight h")
+    keys = sorted({part.split("=")[0] for sc in scores for part in sc["variant"].split(" ")})
+    ax.set_title(f"operating curve of {', '.join(keys)}: {len(scores)} variants over "
+                 f"{scores[0]['logs'] if scores else 0} logs, {hours:.2f} flight h", fontsize=10)
     ax.grid(True, alpha=0.3)
     ax.margins(0.25)
     fig.tight_layout()
