@@ -111,8 +111,11 @@ def main() -> None:
         f"| serial loop (baseline, same run) | {t_serial:.1f} | 1.00 | - | {hours * 3600 / t_serial:.0f} |\n"
         + "".join(f"| fleet check, {n} worker{'s' if n > 1 else ''} | {times[n]:.1f} | {t_serial / times[n]:.2f} | "
                   f"{t_serial / (n * times[n]):.2f} | {hours * 3600 / times[n]:.0f} |\n" for n in (1, 2))
-        + f"\nOverhead per task (1 worker against the serial loop): {1000 * over:.1f} ms "
-        f"({100 * over * len(logs) / t_serial:.1f} % of a task); a task doing nothing takes "
+        + (f"\nOverhead per task (1 worker against the serial loop): {1000 * over:.1f} ms "
+           f"({100 * over * len(logs) / t_serial:.1f} % of a task)" if over > 0 else
+           f"\nOverhead per task (1 worker against the serial loop): none measurable (the worker was "
+           f"{-1000 * over:.0f} ms per task faster than the serial loop, within the noise of this load)")
+        + "; a task doing nothing takes "
         f"{1000 * noop_s:.1f} ms per task through the scheduler (2 workers). Cluster start (not in the times): "
         f"{starts[1]:.1f} s for 1 worker, {starts[2]:.1f} s for 2. Rows identical in the three runs (wall time "
         f"aside): {'yes' if same else 'NO'}."
