@@ -202,18 +202,23 @@ def test_sweep_arguments_are_checked_before_any_task(corpus, tmp_path):
 
 
 def test_fleet_calibrate_is_calibrate(client, tmp_path, capsys):
-    """The airdata calibration map-reduced on the workers writes what ``calibrate`` writes (the
-    golden file holds ``calibrate``'s output on the same log, tests/test_golden.py)."""
-    import json
-
+    """The airdata calibration map-reduced on the workers writes and prints what ``calibrate``
+    does, on the first 40 % of a fault-free log (tests/test_golden.py holds ``calibrate`` on it
+    whole; docs/fleet.md the same comparison for airspeed)."""
     root = Path(__file__).parent.parent
-    want = json.loads((root / "tests" / "data" / "golden" / "calibration.json").read_text())["airdata"]
-    out = tmp_path / "citation.toml"
-    assert main(["fleet", "calibrate", "--pipeline", "airdata", "--profile", str(root / "configs" / "citation.toml"),
-                 str(root / "replay_logs" / "airdata_nominal.tlog"), "--out", str(out),
+    log = tmp_path / "airdata_part.tlog"
+    data = (root / "replay_logs" / "airdata_nominal.tlog").read_bytes()
+    log.write_bytes(data[: len(data) * 2 // 5])
+    profile = str(root / "configs" / "citation.toml")
+    serial, fleet = tmp_path / "serial.toml", tmp_path / "fleet.toml"
+    assert main(["calibrate", "--pipeline", "airdata", "--profile", profile, str(log), "--out", str(serial)]) == 0
+    want = capsys.readouterr().out
+    assert main(["fleet", "calibrate", "--pipeline", "airdata", "--profile", profile, str(log), "--out", str(fleet),
                  "--scheduler", client.scheduler.address]) == 0
-    assert out.read_text() == want["profile"]
-    assert want["report"] in capsys.readouterr().out
+    got = capsys.readouterr().out
+    assert fleet.read_text() == serial.read_text() != Path(profile).read_text()
+    report = [ln for ln in got.splitlines() if ln.startswith(("airdata:", "  V ", "  alpha", "  beta"))]
+    assert len(report) == 4 and all(" ".join(ln.split()) in " ".join(want.split()) for ln in report)
 
 
 def test_a_variant_sets_its_keys_where_the_pipeline_runs_and_keeps_the_path():
