@@ -187,6 +187,33 @@ class Aircraft:
         updated = handler(msg, t)
         if not updated:
             return events
+        return self._apply(mtype, t, updated, t_rel, events)
+
+    def handle_samples(self, source: str, t: float, updated: list[tuple[str, float]], t_rel: float) -> list[Event]:
+        """Samples already in SI on the boot clock (an onboard log: ``telemetry.onboard``), from
+        ``source`` (its message or topic): counted and rated as a message type, a sample older than
+        the source's last is out of order; then stored and stepped as ``handle`` does."""
+        link = self.link
+        link.messages += 1
+        link.count[source] += 1
+        if link.first_heard != link.first_heard:
+            link.first_heard = t
+        link.last_heard = t
+        self.t_rel = t_rel
+        last = self._last_t.get(source)
+        if last is not None:
+            if t <= last:
+                link.out_of_order += 1
+                return []
+            iv = link.interval.get(source)
+            link.interval[source] = t - last if iv is None else iv + 0.1 * (t - last - iv)
+        self._last_t[source] = t
+        self.t = t
+        return self._apply(source, t, updated, t_rel, [])
+
+    def _apply(self, mtype: str, t: float, updated: list[tuple[str, float]], t_rel: float,
+               events: list[Event]) -> list[Event]:
+        """Store the decoded values (range-checked) and step the pipelines they trigger."""
         sig = self.sig
         store, rejected = sig.store, sig.rejected
         fired: list[Pipeline] = []
@@ -220,6 +247,14 @@ class Aircraft:
                 msg = preferred_message(self.profile.telemetry, sig)
                 if msg is not None:
                     out[msg] = max(out.get(msg, 0.0), hz)
+        return out
+
+    def design_rates(self) -> dict[str, float]:
+        """Signal -> the highest rate one of its pipelines was designed for (``Pipeline.design_rates_hz``)."""
+        out: dict[str, float] = {}
+        for p in self.pipelines:
+            for k, hz in p.design_rates_hz.items():
+                out[k] = max(out.get(k, 0.0), hz)
         return out
 
     def diagnosis_off(self) -> dict[str, str]:

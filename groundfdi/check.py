@@ -36,7 +36,7 @@ from typing import Any
 from .errors import NoRecordsError, SourceError
 from .events import FAULTS, UNISOLATED
 from .replay import replay
-from .sim import truth_path
+from .sim import LOG_SUFFIXES, truth_path
 
 DEFAULT_DETECT_S = 60.0
 CLEAR_GRACE_S = 30.0
@@ -166,7 +166,7 @@ def event_counts(events: list[dict[str, Any]], expected: dict[str, int]) -> list
 def find_logs(target: str | Path) -> list[Path]:
     p = Path(target)
     if p.is_dir():
-        return sorted(x for x in p.glob("*.tlog") if truth_path(x).is_file())
+        return sorted(x for x in p.iterdir() if x.suffix.lower() in LOG_SUFFIXES and truth_path(x).is_file())
     if not p.is_file():
         raise FileNotFoundError(f"{p}: no such log or directory")
     if not truth_path(p).is_file():

@@ -57,12 +57,18 @@ def cmd_replay(a: argparse.Namespace) -> int:
 
         plot_replay(res, a.plot)
     rs = rep["read_stats"]
-    bad = rs["bad_crc"] + rs["unknown_msgid"] + rs["truncated_tail"]
+    bad = sum(rs.get(k, 0) for k in ("bad_crc", "unknown_msgid", "truncated_tail", "bad_records", "unreadable_tail"))
+    ob = rep.get("onboard")
+    if ob and not a.quiet:
+        con.print(f"{ob['format']} log ({ob['autopilot']}{': ' + ob['vehicle'] if ob['vehicle'] else ''}); "
+                  f"{len(ob['signals'])} signals from {len({v.split('.')[0] for v in ob['signals'].values()})} "
+                  "messages (the report's onboard.signals)", highlight=False)
     n_alarms = sum(1 for e in res.events if e["state"] == "raised" and e["severity"] != "info")
     con.print(
         f"{rep['messages']} messages, {rep['duration_s']:.0f} s of flight in {rep['wall_s']:.2f} s "
         f"({rep['realtime_factor']:.0f}x real time); {len(rep['aircraft'])} aircraft, {n_alarms} alarms"
-        + (f"; skipped {bad} bad records, {rs['skipped_bytes']} bytes" if bad or rs["skipped_bytes"] else ""),
+        + (f"; skipped {bad} bad records, {rs.get('skipped_bytes', 0)} bytes" if bad or rs.get("skipped_bytes")
+           else ""),
         highlight=False,
     )
     return 0

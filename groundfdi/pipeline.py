@@ -43,6 +43,9 @@ class Pipeline:
     tick_s: ClassVar[float] = 0.0
     #: input rates the method needs (signal -> Hz); below them it is not run (``rate_gate``)
     min_rates_hz: ClassVar[dict[str, float]] = {}
+    #: the rates the method was designed and its thresholds calibrated at (signal -> Hz): an onboard
+    #: log's faster sources are thinned to them (``telemetry.onboard``, docs/telemetry.md)
+    design_rates_hz: ClassVar[dict[str, float]] = {}
 
     @property
     def required(self) -> tuple[str, ...]:

@@ -22,6 +22,7 @@ from .events import Event
 from .profile import MonitorConfig, load_monitor_config
 from .router import Router
 from .telemetry.clock import REBOOT_BACK_S, boot_time
+from .telemetry.onboard import OnboardLog, open_onboard, sniff
 from .telemetry.tlog import ReadStats, read_source
 
 #: a record-time gap longer than this is either silence or the record clock leaping
@@ -60,8 +61,11 @@ def replay(
     router = Router(cfg, airframe=airframe, record_series=record_series)
     if airframe is not None:
         router._profile(airframe)  # a broken --airframe is an error even if no aircraft is heard
-    stats = ReadStats()
     sinks = list(sinks)
+    kind = sniff(log_path) if messages is None else None
+    if kind is not None:
+        return _replay_onboard(log_path, kind, router, record_series, sinks, progress)
+    stats = ReadStats()
     source = messages if messages is not None else read_source(log_path, stats)
     first: float | None = None
     last = 0.0
@@ -100,18 +104,29 @@ def replay(
         what = "in" if Path(str(log_path)).is_file() else "from"
         raise NoRecordsError(f"no MAVLink records {what} {log_path}")
     duration = (last - first) if first is not None else 0.0
-    report: dict[str, Any] = {
+    report = _report(log_path, first if first is not None else 0.0, duration, n, wall, router,
+                     stats.as_dict(), _unreadable_warning(log_path, stats))
+    return _finish(report, router, record_series, stats)
+
+
+def _report(log_path: str | Path, first: float, duration: float, n: int, wall: float, router: Router,
+            read_stats: dict[str, Any], warnings: list[str]) -> dict[str, Any]:
+    return {
         "log": str(log_path),
-        "first_record_unix": first if first is not None else 0.0,
+        "first_record_unix": first,
         "duration_s": round(duration, 3),
         "messages": n,
         "wall_s": round(wall, 4),
         "realtime_factor": round(duration / wall, 1) if wall > 0 else 0.0,
         "aircraft": [],
-        "read_stats": stats.as_dict(),
+        "read_stats": read_stats,
         "ignored": dict(router.ignored),
-        "warnings": list(router.warnings) + _unreadable_warning(log_path, stats),
+        "warnings": list(router.warnings) + warnings,
     }
+
+
+def _finish(report: dict[str, Any], router: Router, record_series: bool, stats: ReadStats) -> ReplayResult:
+    """Per-aircraft blocks of the report (and the recorded series)."""
     series: dict[int, dict[str, dict[str, Any]]] = {}
     for sysid in sorted(router.aircraft):
         ac = router.aircraft[sysid]
@@ -137,6 +152,42 @@ def replay(
         if record_series:
             series[sysid] = ac.series_arrays()
     return ReplayResult(report, router, stats, series)
+
+
+def _replay_onboard(log_path: str | Path, kind: str, router: Router, record_series: bool,
+                    sinks: list[Callable[[Event], None]], progress: Callable[[int], None] | None) -> ReplayResult:
+    """Replay an onboard log (``telemetry.onboard``): its one aircraft gets SI samples on the boot
+    clock (``Aircraft.handle_samples``); t = 0 is the log's first record."""
+    def configure(log: OnboardLog) -> tuple[Any, dict[str, float]] | None:
+        why = f"is of a {log.format} log that does not say its vehicle type"
+        ac = router.aircraft_for(log.sysid, log.mav_type, why)
+        return None if ac is None else (ac.profile.telemetry, ac.design_rates())
+
+    log = open_onboard(log_path, kind, configure)
+    ac = router.aircraft.get(log.sysid)
+    n = 0
+    t0 = log.start_s
+    last = t0
+    wall0 = time.perf_counter()
+    if ac is not None:
+        handle = ac.handle_samples
+        for t, src, updates in log.samples:
+            n += 1
+            last = t
+            events = handle(src, t, updates, t - t0)
+            if events and sinks:
+                for ev in events:
+                    for s in sinks:
+                        s(ev)
+            if progress is not None and not n & 0x3FFF:
+                progress(n)
+        if n == 0:
+            raise NoRecordsError(f"no samples groundfdi reads in {log_path} ({log.format} log without "
+                                 "any of the messages of docs/telemetry.md's table)")
+    wall = time.perf_counter() - wall0
+    report = _report(log_path, t0, max(0.0, last - t0), n, wall, router, dict(log.stats), log.warnings)
+    report["onboard"] = log.summary()
+    return _finish(report, router, record_series, ReadStats(records=n, extra=dict(log.stats)))
 
 
 def _tick_silent(router: Router, tick_at: float, recv_t: float, last: float, first: float,

@@ -95,7 +95,14 @@ class Router:
         ac = self._new_aircraft(sysid, None)
         return ac.handle(msg, recv_t, t_rel) if ac else []
 
-    def _new_aircraft(self, sysid: int, mav_type: str | None) -> Aircraft | None:
+    def aircraft_for(self, sysid: int, mav_type: str | None, unknown_why: str) -> Aircraft | None:
+        """The aircraft of a source that says what it is itself (an onboard log: its parameters and
+        banner, not a HEARTBEAT), or None when it is not diagnosed (the warning says why);
+        ``unknown_why`` replaces "sent no HEARTBEAT" when ``mav_type`` is None."""
+        return self.aircraft.get(sysid) or self._new_aircraft(sysid, mav_type, unknown_why)
+
+    def _new_aircraft(self, sysid: int, mav_type: str | None,
+                      unknown_why: str = "sent no HEARTBEAT") -> Aircraft | None:
         self._waiting.pop(sysid, None)
         if self.airframe is not None:
             name: str | None = self.airframe
@@ -112,7 +119,7 @@ class Router:
                                      "(adopt_unknown = true diagnoses it)")
                 return None
             if not configured:
-                why = "sent no HEARTBEAT" if mav_type is None else "is not in the monitor config"
+                why = unknown_why if mav_type is None else "is not in the monitor config"
                 self.warnings.append(f"sys{sysid} {why}; using the default profile {name!r}")
         ac = Aircraft(sysid, self._profile(name), self.record_series, configured)
         ac.mav_type = mav_type

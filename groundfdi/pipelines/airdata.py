@@ -187,6 +187,9 @@ class AirdataPipeline(Pipeline):
     #: the kinematic model (12)-(17) is integrated between IMU samples; the paper's data are
     #: 10-12 Hz and below that the Euler step errors reach the fault sizes (docs/telemetry.md)
     min_rates_hz = {"ax": 10.0, "airspeed": 10.0, "aoa": 10.0, "ssa": 10.0}
+    #: the thresholds of configs/citation.toml were calibrated on the 100 Hz simulated flights
+    #: (docs/sim-airdata.md); faster onboard IMU and vanes are thinned to it
+    design_rates_hz = dict.fromkeys(IMU + OUTPUTS, 100.0)
     params_type = AirdataParams
     required_signals = IMU + OUTPUTS
     thresholds = {"C_V": "T_V", "C_alpha": "T_alpha", "C_beta": "T_beta"}

@@ -206,6 +206,8 @@ class ElevonsPipeline(Pipeline):
     #: issue-11 external evaluation 92 and 50 Hz; thinned replay logs still detect at 9 Hz, but
     #: on 12 minutes of calm flight only (benchmarks/rate_effect.py, docs/telemetry.md)
     min_rates_hz = {"roll": 20.0, "elevon_left": 20.0, "elevon_right": 20.0}
+    #: the paper's 92 Hz (Sect. 2.1), at which q_plant_std and the gain reference of configs/vireo.toml are set
+    design_rates_hz = {"roll": 92.0, "p": 92.0, "r": 92.0, "elevon_left": 92.0, "elevon_right": 92.0}
     params_type = ElevonsParams
     thresholds = {
         "prob_left": "select_probability",

@@ -84,9 +84,20 @@ def load_scenarios() -> dict[str, Scenario]:
     return SCENARIOS
 
 
+#: log suffixes that share one truth file (``NAME.truth.json`` for NAME.tlog, NAME.bin, NAME.ulg)
+LOG_SUFFIXES = (".tlog", ".bin", ".ulg")
+#: onboard formats ``simulate`` writes, by suffix (``sim.onboard_logs``)
+ONBOARD_SUFFIXES = {".bin": "dataflash", ".ulg": "ulog"}
+
+
 def truth_path(log: str | Path) -> Path:
     p = Path(log)
-    return p.with_name(p.name.removesuffix(".tlog") + ".truth.json")
+    stem = p.name
+    for suf in LOG_SUFFIXES:
+        if stem.lower().endswith(suf):
+            stem = stem[: -len(suf)]
+            break
+    return p.with_name(stem + ".truth.json")
 
 
 def write_truth(path: str | Path, faults: list[TruthFault], extra: dict[str, Any] | None = None) -> None:
@@ -127,8 +138,26 @@ def simulate(name: str, out: str | Path, seed: int | None = None,
     faults = scen.fn(factory, scen.seed if seed is None else seed)
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_bytes(buf.getvalue())
+    onboard = ONBOARD_SUFFIXES.get(out.suffix.lower())
+    if onboard is None:
+        out.write_bytes(buf.getvalue())
+    else:  # the same flight as the autopilot would log it
+        _write_onboard(buf.getvalue(), out, onboard, sorted(emitters)[0] if emitters else 1)
     tp = truth_path(out)
     write_truth(tp, faults, {"scenario": name, "seed": scen.seed if seed is None else seed,
                              **extra})
     return out, tp
+
+
+def _write_onboard(tlog: bytes, out: Path, kind: str, sysid: int) -> None:
+    import tempfile
+
+    from ..profile import load_monitor_config, load_profile
+    from .onboard_logs import tlog_to_onboard
+
+    name, _ = load_monitor_config(None).profile_for(sysid, "FIXED_WING")
+    kind_of_airspeed = load_profile(name).telemetry.airspeed_kind if name else "IAS"
+    with tempfile.TemporaryDirectory() as d:
+        tmp = Path(d) / "flight.tlog"
+        tmp.write_bytes(tlog)
+        tlog_to_onboard(tmp, out, kind, sysid, kind_of_airspeed)

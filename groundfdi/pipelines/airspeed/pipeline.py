@@ -40,6 +40,8 @@ class AirspeedPipeline(Pipeline):
     #: 1.5 s and gusts no longer average out; GPS at 1.7 Hz still detects every logged fault
     #: (benchmarks/rate_effect.py, docs/telemetry.md)
     min_rates_hz = {"airspeed": 8.0, "groundspeed": 1.5}
+    #: the GLRT block of 12 samples and the thresholds of configs/banshee.toml are the 25 Hz pitot's
+    design_rates_hz = {"airspeed": 25.0}
     params_type = AirspeedParams
     required_signals = ("airspeed", "groundspeed", "course", "engine_speed", "pitch")
     thresholds = {"glrt_r1": "gamma_r1", "glrt_r2": "gamma_r2", "glrt_r3": "gamma_r3", "level_r1": "h_r1",
