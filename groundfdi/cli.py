@@ -115,8 +115,9 @@ def cmd_simulate(a: argparse.Namespace) -> int:
         if manifest.is_file():
             names = [ln.split("#")[0].strip() for ln in manifest.read_text().splitlines()]
             names = [n for n in names if n]
-        for name in names:
-            log, truth = simulate(name, out_dir / f"{name}.tlog", a.seed)
+        for name in names:  # NAME: its .tlog; NAME.bin / NAME.ulg: the same flight as an onboard log
+            stem, dot, _ = name.partition(".")
+            log, truth = simulate(stem, out_dir / (name if dot else f"{name}.tlog"), a.seed)
             con.print(f"{log} ({log.stat().st_size / 1e6:.2f} MB), {truth.name}", highlight=False)
         return 0
     if not a.out:
@@ -195,7 +196,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("simulate", help="write a simulated flight (.tlog + truth)")
     s.add_argument("scenario", nargs="?")
-    s.add_argument("--out", help="output .tlog path")
+    s.add_argument("--out", help="output path: NAME.tlog, or NAME.bin (DataFlash) / NAME.ulg (ULog) for the same "
+                   "flight as an onboard log")
     s.add_argument("--seed", type=int)
     s.add_argument("--autopilot", choices=["ardupilot", "px4"],
                    help="give the log that autopilot's style: its message set and default radio rates, "

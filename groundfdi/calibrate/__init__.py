@@ -9,7 +9,7 @@ through ``driver.py``; the pipelines themselves know nothing of logs or profile 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 Calibrator = Callable[[list[Path], Path, Path, float], str]
@@ -53,8 +53,6 @@ def check_logs(logs: list[Path], pfa_per_hour: float) -> tuple[float, list[str]]
     from ..check import load_truth
     from ..errors import NoRecordsError
     from ..sim import truth_path
-    from ..telemetry.tlog import ReadStats, read_tlog
-
     hours = 0.0
     for log in logs:
         truth = truth_path(log)
@@ -65,7 +63,7 @@ def check_logs(logs: list[Path], pfa_per_hour: float) -> tuple[float, list[str]]
                 raise ValueError(f"{log}: its truth file {truth.name} lists {len(faults)} fault(s) ({names}); "
                                  "calibrate takes fault-free logs only")
         first = last = None
-        for t, _m in read_tlog(log, ReadStats()):
+        for t in _times(log):
             first = t if first is None else first
             last = t
         if first is None:
@@ -78,3 +76,18 @@ def check_logs(logs: list[Path], pfa_per_hour: float) -> tuple[float, list[str]]
         lines.append(f"warning: {hours:.2f} h of logs is below the {MIN_HOURS:g} h minimum: the thresholds are "
                      "only as good as the hours behind them; add fault-free flights")
     return hours, lines
+
+
+def _times(log: Path) -> Iterator[float]:
+    """Record times of a tlog, or sample times of an onboard log (.bin, .ulg)."""
+    from ..telemetry.mapping import TelemetryMap
+    from ..telemetry.onboard import open_onboard, sniff
+    from ..telemetry.tlog import ReadStats, read_tlog
+
+    kind = sniff(log)
+    if kind is None:
+        for t, _m in read_tlog(log, ReadStats()):
+            yield t
+        return
+    for t, _src, _u in open_onboard(log, kind, lambda _log: (TelemetryMap(), {})).samples:
+        yield t

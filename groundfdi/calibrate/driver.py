@@ -50,8 +50,10 @@ def record_log(path: str | Path, profile: Profile, signals: Iterable[str] = (),
                sysid: int | None = None) -> Recording:
     """Replay ``path`` as ``groundfdi replay`` does (Router and Aircraft: de-duplication,
     out-of-order drop, reboots, range rejection, component filter) with ``profile`` (in memory:
-    a calibration's parameters need no file) for the first aircraft heard, or ``sysid``."""
+    a calibration's parameters need no file) for the first aircraft heard, or ``sysid``. An
+    onboard log (.bin, .ulg: ``telemetry.onboard``) goes through ``Aircraft.handle_samples``."""
     from ..router import Router
+    from ..telemetry.onboard import sniff
     from ..telemetry.tlog import read_source
 
     router = Router(airframe=profile.name, record_series=True)
@@ -59,18 +61,8 @@ def record_log(path: str | Path, profile: Profile, signals: Iterable[str] = (),
     wanted = tuple(signals)
     segments: list[dict[str, tuple[list[float], list[float]]]] = [{}]
     seen: dict[str, float] = {}
-    ac = None
-    first: float | None = None
-    for recv_t, msg in read_source(path):
-        if first is None:
-            first = recv_t
-        router.route(msg, recv_t, recv_t - first)
-        if ac is None:
-            if not router.aircraft or (sysid is not None and sysid not in router.aircraft):
-                continue
-            ac = router.aircraft[sysid if sysid is not None else next(iter(router.aircraft))]
-        if not wanted:
-            continue
+
+    def collect(ac: Any) -> None:
         time, value = ac.sig.time, ac.sig.value
         if any(n in seen and n not in time for n in wanted):  # signals cleared: a new boot
             segments.append({})
@@ -82,11 +74,51 @@ def record_log(path: str | Path, profile: Profile, signals: Iterable[str] = (),
                 lst = segments[-1].setdefault(n, ([], []))
                 lst[0].append(tn)
                 lst[1].append(value[n])
+
+    kind = sniff(path)
+    ac = None
+    if kind is not None:
+        ac = _record_onboard(path, kind, router, sysid, collect if wanted else None)
+    else:
+        first: float | None = None
+        for recv_t, msg in read_source(path):
+            if first is None:
+                first = recv_t
+            router.route(msg, recv_t, recv_t - first)
+            if ac is None:
+                if not router.aircraft or (sysid is not None and sysid not in router.aircraft):
+                    continue
+                ac = router.aircraft[sysid if sysid is not None else next(iter(router.aircraft))]
+            if wanted:
+                collect(ac)
     if ac is None:
         raise ValueError(f"{path}: no aircraft heard")
     streams = [signal_stream({k: (np.asarray(a), np.asarray(b)) for k, (a, b) in seg.items()})
                for seg in segments if seg]
     return Recording(ac.sysid, ac.series_arrays(), streams)
+
+
+def _record_onboard(path: str | Path, kind: str, router: Any, sysid: int | None, collect: Any) -> Any:
+    """The aircraft of an onboard log, its samples replayed (``collect(ac)`` after each)."""
+    from ..telemetry.onboard import open_onboard
+
+    box: list[Any] = []
+
+    def configure(log: Any) -> Any:
+        ac = router.aircraft_for(log.sysid if sysid is None else sysid, log.mav_type, "is of an onboard log")
+        if ac is not None:
+            box.append(ac)
+        return None if ac is None else (ac.profile.telemetry, ac.design_rates())
+
+    log = open_onboard(path, kind, configure)
+    if not box:
+        return None
+    ac = box[0]
+    for t, src, updates in log.samples:
+        ac.handle_samples(src, t, updates, t - log.start_s)
+        if collect is not None:
+            collect(ac)
+    return ac
 
 
 def run_stream(pipe: Pipeline, stream: SignalStream, record: Iterable[str] | None = None,

@@ -177,7 +177,8 @@ def _quat(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, f
 class _Converter:
     """MAVLink messages of one aircraft -> DataFlash (``df``) or ULog (``ul``) records."""
 
-    def __init__(self, kind: str, start_boot_s: float, airspeed_kind: str, sysid: int) -> None:
+    def __init__(self, kind: str, start_boot_s: float, airspeed_kind: str, sysid: int,
+                 params: dict[str, float] | None = None, banner: str | None = None) -> None:
         self.kind = kind
         self.tas = airspeed_kind == "TAS"
         self.offset: float | None = None
@@ -195,15 +196,16 @@ class _Converter:
             for name, fmt, cols, units, mults in _DF_FORMATS:
                 self.df.add_format(name, fmt, cols, units, mults)
             us = start_boot_s * 1e6
-            self.df.write("MSG", us, "ArduPlane V4.5.7 (simulated)")
-            for pname, value in (("SYSID_THISMAV", sysid), ("ARSPD_RATIO", 2.0)):
+            self.df.write("MSG", us, banner or "ArduPlane V4.5.7 (simulated)")
+            for pname, value in {"SYSID_THISMAV": sysid, "ARSPD_RATIO": 2.0, **(params or {})}.items():
                 self.df.write("PARM", us, pname, value)
         else:
             self.ul = ULogWriter(int(round(start_boot_s * 1e6)))
             self.ul.info("sys_name", "PX4")
             self.ul.info("ver_sw_release", "v1.13.3 (simulated)")
-            self.ul.param("MAV_SYS_ID", int(sysid))
-            self.ul.param("MAV_TYPE", int(mavlink2.MAV_TYPE_FIXED_WING))
+            for pname, value in {"MAV_SYS_ID": int(sysid), "MAV_TYPE": int(mavlink2.MAV_TYPE_FIXED_WING),
+                                 **(params or {})}.items():
+                self.ul.param(pname, value)
             for topic, fields in _ULOG_TOPICS:
                 self.ul.add_topic(topic, fields)
 
@@ -295,16 +297,19 @@ class _Converter:
         return bytes(self.df.out) if self.kind == "dataflash" else self.ul.getvalue()
 
 
-def tlog_to_onboard(tlog: str | Path, out: str | Path, kind: str, sysid: int = 1, airspeed_kind: str = "IAS") -> Path:
+def tlog_to_onboard(tlog: str | Path, out: str | Path, kind: str, sysid: int = 1, airspeed_kind: str = "IAS",
+                    params: dict[str, float] | None = None, banner: str | None = None) -> Path:
     """Write aircraft ``sysid``'s messages of a (simulated, clean) tlog as an onboard log of ``kind``
-    ("dataflash" or "ulog"); the log starts at the boot time of the tlog's first record."""
+    ("dataflash" or "ulog"); the log starts at the boot time of the tlog's first record. ``params``
+    are logged besides the system id (and MAV_TYPE = fixed wing in a ULog), ``banner`` replaces
+    the DataFlash firmware message ("ArduPlane V4.5.7 (simulated)")."""
     parser = mavlink2.MAVLink(None)
     recs = tlog_records(tlog)
     msgs = [(t, parser.decode(bytearray(f))) for t, f in recs]
     msgs = [(t, m) for t, m in msgs if m.get_srcSystem() == sysid]
     first_t = msgs[0][0] if msgs else 0.0
     first_timed = next(((t, bt) for t, m in msgs if (bt := boot_time(m)) is not None), (first_t, 0.0))
-    conv = _Converter(kind, first_timed[1] - (first_timed[0] - first_t), airspeed_kind, sysid)
+    conv = _Converter(kind, first_timed[1] - (first_timed[0] - first_t), airspeed_kind, sysid, params, banner)
     for t, m in msgs:
         conv.add(m, t)
     out = Path(out)
