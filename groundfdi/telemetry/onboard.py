@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from ..atmosphere import isa_density
 from ..errors import SourceError
 from .decode import FALLBACK_S
 from .mapping import ServoMap, TelemetryMap
@@ -36,10 +37,6 @@ ULOG_MAGIC = b"ULog\x01\x12\x35"
 DATAFLASH_MAGIC = b"\xa3\x95\x80"
 #: an onboard source feeding only signals no pipeline declares a design rate for is thinned to this
 DEFAULT_MAX_HZ = 50.0
-#: a sample is kept when at least this fraction of the target interval has passed since the last kept
-#: one: a stream at the target rate with jitter keeps every sample, a faster one comes out at
-#: [1, 1.25) x the target
-KEEP_FRACTION = 0.8
 
 Updates = list[tuple[str, float]]
 Sample = tuple[float, str, Updates]
@@ -111,22 +108,30 @@ class Sources:
 
 
 class Decimator:
-    """Thins each source to its target rate (``max_hz[source]``; a source not listed is kept whole)."""
+    """Thins each source to its target rate (``max_hz[source]``; a source not listed is kept whole).
+
+    The kept samples follow a grid of the target interval: a sample is kept when it is no more
+    than half an interval before the next grid point, which then moves one interval on (or half
+    an interval past the sample, after a gap). A faster stream comes out at the target rate, a
+    stream at the target rate keeps every sample whatever its jitter (below half an interval)."""
 
     def __init__(self, max_hz: dict[str, float]) -> None:
-        self.min_dt = {k: KEEP_FRACTION / hz for k, hz in max_hz.items() if hz > 0}
-        self.last: dict[str, float] = {}
+        self.dt = {k: 1.0 / hz for k, hz in max_hz.items() if hz > 0}
+        self.due: dict[str, float] = {}
         self.dropped = 0
 
     def keep(self, source: str, t: float) -> bool:
-        dt = self.min_dt.get(source)
+        dt = self.dt.get(source)
         if dt is None:
             return True
-        last = self.last.get(source)
-        if last is not None and last <= t < last + dt:
+        due = self.due.get(source)
+        if due is None:
+            self.due[source] = t + dt
+            return True
+        if t < due - 0.5 * dt:
             self.dropped += 1
             return False
-        self.last[source] = t
+        self.due[source] = max(due + dt, t + 0.5 * dt)
         return True
 
 
@@ -167,9 +172,14 @@ def timed_stream(per_source: Iterator[Sample], decimator: Decimator, sources: So
             out = [(s, v) for s, v in updates if allow(s, src, t)]
             if not out:
                 continue
-            for s, _ in out:
+            alt = None
+            for s, v in out:
                 k = (s, src)
                 counts[k] = counts.get(k, 0) + 1
+                if s == "alt":
+                    alt = v
+            if alt is not None:  # ISA density from the altitude, as the MAVLink decoder
+                out.append(("rho", isa_density(alt)))
             yield t, src, out
     finally:
         log.stats["decimated"] = decimator.dropped
