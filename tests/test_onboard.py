@@ -228,3 +228,15 @@ def test_a_log_without_the_needed_sensors_raises_nothing(tmp_path):
     p.write_bytes(bytes(w.out))
     with pytest.raises(NoRecordsError, match="no samples groundfdi reads"):
         replay(p, airframe="banshee")
+
+
+def test_the_same_flight_gives_the_same_alarms_in_three_formats():
+    """replay_logs' elevon flight as .tlog, .bin and .ulg: the same alarms, raised and cleared
+    within 0.1 s of each other (the detection window of its truth file is 9 s)."""
+    runs = {suf: [(e["fault"], e["state"], e["t"]) for e in replay(LOGS / f"vireo_left_stuck_turn{suf}").events
+                  if e["severity"] != "info"] for suf in (".tlog", ".bin", ".ulg")}
+    ref = runs[".tlog"]
+    assert any(f == "left_elevon_stuck" for f, _, _ in ref)
+    for suf in (".bin", ".ulg"):
+        assert [(f, s) for f, s, _ in runs[suf]] == [(f, s) for f, s, _ in ref], suf
+        assert max(abs(a[2] - b[2]) for a, b in zip(runs[suf], ref, strict=True)) < 0.1, suf
