@@ -35,6 +35,8 @@ _DF_TYPES = {"b": "b", "B": "B", "h": "h", "H": "H", "i": "i", "I": "I", "f": "f
 _DF_SCALE = {"c": 100, "C": 100, "e": 100, "E": 100, "L": 1e7}
 NAN = float("nan")
 CHANNELS = 4
+GPS_EPOCH_UNIX = 315_964_800  # 1980-01-06, GPS week 0
+LEAP_SECONDS = 18  # GPS - UTC since 2017
 
 
 class DataFlashWriter:
@@ -129,7 +131,7 @@ _DF_FORMATS = [  # name, format, columns, units, multipliers (ArduPilot's column
     ("RATE", "Qfff", "TimeUS,R,P,Y", "skkk", "F000"),
     ("ARSP", "QBffc", "TimeUS,I,Airspeed,DiffPress,Temp", "s#nPO", "F000B"),
     ("CTUN", "Qff", "TimeUS,NavRoll,ThO", "sd%", "F00"),
-    ("GPS", "QBBLLefff", "TimeUS,I,Status,Lat,Lng,Alt,Spd,GCrs,VZ", "s#-DUmnhn", "F--GGB000"),
+    ("GPS", "QBBIHLLefff", "TimeUS,I,Status,GMS,GWk,Lat,Lng,Alt,Spd,GCrs,VZ", "s#---DUmnhn", "F----GGB000"),
     ("POS", "QLLff", "TimeUS,Lat,Lng,Alt,RelHomeAlt", "sDUmm", "FGG00"),
     ("XKF1", "QBfff", "TimeUS,C,VN,VE,VD", "s#nnn", "F-000"),
     ("XKF2", "QBff", "TimeUS,C,VWN,VWE", "s#nn", "F-00"),
@@ -187,6 +189,7 @@ class _Converter:
         self.temp_c = 15.0
         self.thr = 0.0
         self.roll_cmd = NAN
+        self.unix = 0.0  # the record time of the message being converted (GPS week and ms)
         if kind == "dataflash":
             self.df = DataFlashWriter()
             for unit_id, label in _DF_UNITS.items():
@@ -227,6 +230,7 @@ class _Converter:
         if b is None:
             return
         us = b * 1e6
+        self.unix = recv_t
         if t == "GLOBAL_POSITION_INT":
             self.alt = msg.alt * 1e-3
         elif t == "SCALED_PRESSURE":
@@ -244,7 +248,10 @@ class _Converter:
         elif t == "NAV_CONTROLLER_OUTPUT":
             w("CTUN", us, m.nav_roll, NAN)
         elif t == "GPS_RAW_INT":
-            w("GPS", us, 0, m.fix_type, m.lat * 1e-7, m.lon * 1e-7, m.alt * 1e-3, m.vel * 0.01, m.cog * 0.01, 0.0)
+            gps_s = self.unix - GPS_EPOCH_UNIX + LEAP_SECONDS
+            week, tow = divmod(gps_s, 7 * 86400)
+            w("GPS", us, 0, m.fix_type, int(tow * 1000), int(week), m.lat * 1e-7, m.lon * 1e-7, m.alt * 1e-3,
+              m.vel * 0.01, m.cog * 0.01, 0.0)
         elif t == "GLOBAL_POSITION_INT":
             w("POS", us, m.lat * 1e-7, m.lon * 1e-7, m.alt * 1e-3, m.relative_alt * 1e-3)
             w("XKF1", us, 0, m.vx * 0.01, m.vy * 0.01, m.vz * 0.01)

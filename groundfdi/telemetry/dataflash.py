@@ -15,10 +15,13 @@ DFReader's own messages about skipped bytes are counted, not printed.
 from __future__ import annotations
 
 import math
+import re
 import sys
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from ..atmosphere import isa_density, tas_from_ias
 from ..units import DEG2RAD
@@ -28,9 +31,9 @@ from .onboard import (
     Decimator,
     OnboardError,
     OnboardLog,
-    Sample,
     Sources,
-    Updates,
+    Topic,
+    merge,
     servo_map_from_params,
     source_rates,
     timed_stream,
@@ -116,13 +119,15 @@ def read_dataflash(path: str | Path, configure: Configure) -> OnboardLog:
         reader.close()
         return log
     tm, design_hz = conf
-    handlers = _Handlers(tm, params, log)
-    feeds = {m: [r[0] for r in rows] for m, rows in TABLE.items()}
-    feeds["RCOU"] = [sig for sig, _ in handlers.servo_sigs]
-    feeds["XKF2"] = ["wind_speed", "wind_dir_to"]
-    dec = Decimator(source_rates(feeds, design_hz))
-    log.samples = timed_stream(_records(reader, handlers, counter, log), dec, Sources(ORDER), log,
-                               handlers.names)
+    try:
+        topics = _topics(reader, tm, params, log)
+    except (ValueError, TypeError, IndexError, KeyError) as e:  # formats DFReader accepted but numpy cannot lay out
+        raise OnboardError(f"{p}: DataFlash formats not readable ({type(e).__name__}: {e})") from None
+    finally:
+        reader.close()
+    dec = Decimator(source_rates({k: tp.signals for k, tp in topics.items()}, design_hz))
+    names = {(k, sig): f for k, tp in topics.items() for sig, f in tp.fields.items()}
+    log.samples = timed_stream(merge(topics), dec, Sources(ORDER), log, names)
     return log
 
 
@@ -179,148 +184,129 @@ def _time_of(m: Any) -> float | None:
     return None
 
 
-class _Handlers:
-    """One record -> updates, compiled once per message format (column positions, multipliers)."""
+_NP = {"b": "i1", "B": "u1", "h": "i2", "H": "u2", "i": "i4", "I": "u4", "q": "i8", "Q": "u8", "f": "f4", "d": "f8",
+       "e": "f2"}
 
-    def __init__(self, tm: TelemetryMap, params: dict[str, float], log: OnboardLog) -> None:
-        self.tm = tm
-        self.cache: dict[Any, Callable[[list[Any]], tuple[float, Updates] | None] | None] = {}
-        self.names: dict[tuple[str, str], str] = {}
-        self.servo_sigs: list[tuple[str, ServoMap]] = []
-        base = {"elevon_left": tm.elevon_left, "elevon_right": tm.elevon_right, "throttle": tm.throttle_servo}
-        for sig, func in SERVO_FUNCTIONS.items():
-            ch = next((n for n in range(1, 17) if params.get(f"SERVO{n}_FUNCTION") == func), None)
-            if base[sig] is not None:
-                self.servo_sigs.append((sig, base[sig]))  # type: ignore[arg-type]
-            elif ch is not None and sig != "throttle":
-                trim = params.get(f"SERVO{ch}_TRIM")
-                rev = bool(params.get(f"SERVO{ch}_REVERSED", 0))
-                sm = servo_map_from_params(ch, trim, rev, None)
-                self.servo_sigs.append((sig, sm))
-                log.params_used[f"SERVO{ch}_FUNCTION"] = f"{sig} on RCOU.C{ch}"
-                if trim is not None:
-                    log.params_used[f"SERVO{ch}_TRIM"] = f"{sig} trim {trim:g} us"
-                if rev:
-                    log.params_used[f"SERVO{ch}_REVERSED"] = f"{sig} sign -1"
-        for sig, sm in self.servo_sigs:
-            self.names[("RCOU", sig)] = f"RCOU.C{sm.channel}"
 
-    def compile(self, fmt: Any) -> Callable[[list[Any]], tuple[float, Updates] | None] | None:
+def _dtype(msg_struct: str) -> np.dtype:
+    """numpy's packed little-endian layout of a DFReader format's ``struct`` string ("<QBff4s")."""
+    fields = []
+    for i, (count, code) in enumerate(re.findall(r"(\d*)([a-zA-Z?])", msg_struct.lstrip("<"))):
+        fields.append((f"f{i}", f"S{count or 1}" if code == "s" else "<" + _NP[code]))
+    return np.dtype(fields)
+
+
+def _topics(reader: Any, tm: TelemetryMap, params: dict[str, float], log: OnboardLog) -> dict[str, Topic]:
+    """Every mapped message, read whole through DFReader's index (its offsets of each type's records)
+    and its formats: one array per field, the table's conversion applied."""
+    buf = np.frombuffer(reader.data_map, dtype=np.uint8)
+    servo = _servo_maps(tm, params, log)
+    out: dict[str, Topic] = {}
+    used = 0
+    for type_id, fmt in list(reader.formats.items()):
+        offs = np.asarray(reader.offsets[type_id] if type_id < len(reader.offsets) else [], dtype=np.int64)
+        used += offs.size * fmt.len
         name = fmt.name
+        if name not in _MAPPED or name in out or not offs.size:
+            continue
+        offs = offs[offs + fmt.len <= buf.size]  # (a record cut by the end of the file)
+        dt = _dtype(fmt.msg_struct)
+        if dt.itemsize != fmt.len - 3 or not offs.size:
+            continue
+        rec = buf[offs[:, None] + 3 + np.arange(dt.itemsize)].view(dt).reshape(-1)
         cols = fmt.colhash
+
+        def col(c: str, rec: np.ndarray = rec, cols: dict[str, int] = cols, fmt: Any = fmt) -> np.ndarray:
+            i = cols[c]
+            return rec[f"f{i}"].astype(float) * (fmt.msg_mults[i] or 1.0)
+
         if "TimeUS" in cols:
-            ti, tscale = cols["TimeUS"], 1e-6
+            t = rec[f"f{cols['TimeUS']}"].astype(float) * 1e-6
         elif "TimeMS" in cols:
-            ti, tscale = cols["TimeMS"], 1e-3
+            t = rec[f"f{cols['TimeMS']}"].astype(float) * 1e-3
         else:
-            return None
+            continue
+        keep = np.ones(t.size, dtype=bool)
+        inst, want = ("C", 0) if name.startswith("XKF") else ("I", 0)
         rows: tuple[Row, ...] = TABLE.get(name, ())
-        inst_col, want = ("C", 0) if name.startswith("XKF") else ("I", 0)
         if name == "RPM" and "RPM" in cols:
-            rows, want = (RPM_NEW,), self.tm.engine_esc_index
-        elif name == "RPM" and self.tm.engine_esc_index:  # rpm1 / rpm2 in older logs
-            rows = (("engine_speed", f"rpm{self.tm.engine_esc_index + 1}", 1 / 60, 0.0),)
-        ii = cols.get(inst_col)
+            rows, want = (RPM_NEW,), tm.engine_esc_index
+        elif name == "RPM" and tm.engine_esc_index:  # rpm1 / rpm2 in older logs
+            rows = (("engine_speed", f"rpm{tm.engine_esc_index + 1}", 1 / 60, 0.0),)
+        if inst in cols:
+            keep &= col(inst) == want
+        if name == "GPS" and "Status" in cols:
+            keep &= col("Status") >= 3  # no 3D fix: no velocity (as GPS_RAW_INT)
+        values: dict[str, np.ndarray] = {}
+        fields: dict[str, str] = {}
+        for sig, c, scale, off in rows:
+            if c in cols and sig not in values:
+                values[sig] = col(c) * scale + off
+                fields[sig] = f"{name}.{c}"
+        if name == "XKF2" and "VWN" in cols and "VWE" in cols:
+            wn, we = col("VWN"), col("VWE")
+            values["wind_speed"], values["wind_dir_to"] = np.hypot(wn, we), np.arctan2(we, wn) % (2 * math.pi)
+            fields["wind_speed"] = fields["wind_dir_to"] = "XKF2.VWN,VWE"
         if name == "RCOU":
-            prepared = [(sig, cols[f"C{sm.channel}"], sm.trim_us, sm.sign / sm.us_per_deg *
-                         (0.01 if sig == "throttle" else DEG2RAD)) for sig, sm in self.servo_sigs
-                        if f"C{sm.channel}" in cols]
-            if not prepared:
-                return None
-
-            def servo(el: list[Any]) -> tuple[float, Updates] | None:
-                out = [(sig, (el[i] - trim) * gain) for sig, i, trim, gain in prepared if 0 < el[i] < 65535]
-                return el[ti] * tscale, out
-
-            return servo
-        if name == "XKF2":
-            if "VWN" not in cols or "VWE" not in cols:
-                return None
-            iwn, iwe = cols["VWN"], cols["VWE"]
-
-            def wind(el: list[Any]) -> tuple[float, Updates] | None:
-                if ii is not None and el[ii] != want:
-                    return None
-                wn, we = el[iwn], el[iwe]
-                return el[ti] * tscale, [("wind_speed", math.hypot(wn, we)),
-                                         ("wind_dir_to", math.atan2(we, wn) % (2 * math.pi))]
-
-            self.names[(name, "wind_speed")] = self.names[(name, "wind_dir_to")] = "XKF2.VWN,VWE"
-            return wind
-        prepared2 = []
-        for sig, col, scale, offset in rows:
-            if col in cols:
-                i = cols[col]
-                mult = fmt.msg_mults[i] or 1.0
-                prepared2.append((sig, i, mult * scale, offset))
-                self.names[(name, sig)] = f"{name}.{col}"
-        if not prepared2:
-            return None
-        gps = name == "GPS" and "Status" in cols
-        ist = cols.get("Status", 0)
-
-        def handler(el: list[Any]) -> tuple[float, Updates] | None:
-            if ii is not None and el[ii] != want:
-                return None
-            if gps and el[ist] < 3:  # no 3D fix: no velocity (as GPS_RAW_INT)
-                return None
-            out = [(sig, el[i] * k + off) for sig, i, k, off in prepared2]
-            return el[ti] * tscale, [u for u in out if u[1] == u[1]]  # (a quiet NaN: no value)
-
-        return handler
+            for sig, sm in servo:
+                c = f"C{sm.channel}"
+                if c in cols:
+                    pwm = col(c)
+                    pwm[(pwm <= 0) | (pwm >= 65535)] = np.nan  # channel not output
+                    values[sig] = (pwm - sm.trim_us) * (sm.sign / sm.us_per_deg * (0.01 if sig == "throttle"
+                                                                                  else DEG2RAD))
+                    fields[sig] = f"RCOU.{c}"
+        if not values or not keep.any():
+            continue
+        sigs = list(values)
+        out[name] = Topic(t[keep], sigs, fields, np.column_stack([values[k] for k in sigs])[keep], offs[keep])
+    log.stats["records"] = int(sum(np.asarray(o).size for o in reader.offsets)) if reader.offsets else 0
+    log.stats["skipped_bytes"] = max(0, buf.size - used)
+    if tm.airspeed_kind == "TAS":
+        _eas_to_tas(out)
+    return out
 
 
-def _records(reader: Any, handlers: _Handlers, counter: _Counter, log: OnboardLog) -> Iterator[Sample]:
-    """(t, message type, updates) of every mapped record, in log order."""
-    cache = handlers.cache
-    compile_ = handlers.compile
-    stats = log.stats
-    n = 0
-    tas = handlers.tm.airspeed_kind == "TAS"
-    alt = math.nan  # the last altitude, for ARSP's EAS -> TAS
-    recv = reader.recv_msg
-    out, err = sys.stdout, sys.stderr
-    try:
-        while True:
-            sys.stdout = sys.stderr = counter  # type: ignore[assignment]
-            try:
-                m = recv()
-            except Exception as e:  # a record DFReader cannot recover from: the rest is unreadable
-                log.warnings.append(f"{log.path}: DataFlash unreadable after byte {reader.offset} "
-                                    f"({type(e).__name__}); replayed up to there")
-                stats["unreadable_tail"] = 1
-                break
-            finally:
-                sys.stdout, sys.stderr = out, err
-            if m is None:
-                break
-            n += 1
-            fmt = m.fmt
-            h = cache.get(fmt, False)  # (per format object: a FMT may redefine a type)
-            if h is False:
-                h = cache[fmt] = compile_(fmt) if fmt.name in _MAPPED else None
-            if h is None:
-                continue
-            try:
-                r = h(m._elements)
-            except (TypeError, IndexError):  # a field of the wrong kind in a damaged record
-                stats["bad_records"] = stats.get("bad_records", 0) + 1
-                continue
-            if r is None or not r[1]:
-                continue
-            if tas:
-                for k, v in r[1]:
-                    if k == "alt":
-                        alt = v
-                if fmt.name in ("ARSP", "ASP2"):  # ArduPilot logs the pitot's EAS
-                    rho = isa_density(alt) if alt == alt else math.nan
-                    r[1][:] = [(k, tas_from_ias(v, rho) if k == "airspeed" else v) for k, v in r[1]
-                               if k != "airspeed" or rho == rho]
-            yield r[0], fmt.name, r[1]
-    finally:
-        stats["records"] = n
-        stats["skipped_bytes"] = counter.skipped_bytes
-        reader.close()
+def _eas_to_tas(topics: dict[str, Topic]) -> None:
+    """ArduPilot logs the pitot's EAS; a TAS profile gets it x sqrt(rho0 / rho), rho the ISA density
+    at the last altitude logged before each sample (POS, else GPS); none yet: no airspeed."""
+    src = topics.get("POS") or topics.get("GPS")
+    for name in ("ARSP", "ASP2"):
+        tp = topics.get(name)
+        if tp is None or "airspeed" not in tp.signals:
+            continue
+        j = tp.signals.index("airspeed")
+        if src is None or "alt" not in src.signals:
+            tp.values[:, j] = np.nan
+            continue
+        alt = src.values[:, src.signals.index("alt")]
+        k = np.searchsorted(src.t, tp.t, side="right") - 1
+        rho = np.array([isa_density(a) for a in alt[np.clip(k, 0, None)].tolist()])
+        tp.values[:, j] = np.where(k >= 0, [tas_from_ias(v, r) for v, r in zip(tp.values[:, j].tolist(),
+                                                                            rho.tolist(), strict=True)], np.nan)
+
+
+def _servo_maps(tm: TelemetryMap, params: dict[str, float], log: OnboardLog) -> list[tuple[str, ServoMap]]:
+    """RCOU channel maps: the profile's, else from SERVOn_FUNCTION / _TRIM / _REVERSED (reported)."""
+    out: list[tuple[str, ServoMap]] = []
+    base = {"elevon_left": tm.elevon_left, "elevon_right": tm.elevon_right, "throttle": tm.throttle_servo}
+    for sig, func in SERVO_FUNCTIONS.items():
+        sm = base[sig]
+        if sm is not None:
+            out.append((sig, sm))
+            continue
+        ch = next((n for n in range(1, 17) if params.get(f"SERVO{n}_FUNCTION") == func), None)
+        if ch is None or sig == "throttle":  # (a throttle's PWM -> % needs the idle and full PWM: not guessed)
+            continue
+        trim = params.get(f"SERVO{ch}_TRIM")
+        rev = bool(params.get(f"SERVO{ch}_REVERSED", 0))
+        out.append((sig, servo_map_from_params(ch, trim, rev, None)))
+        log.params_used[f"SERVO{ch}_FUNCTION"] = f"{sig} on RCOU.C{ch}"
+        if trim is not None:
+            log.params_used[f"SERVO{ch}_TRIM"] = f"{sig} trim {trim:g} us"
+        if rev:
+            log.params_used[f"SERVO{ch}_REVERSED"] = f"{sig} sign -1"
+    return out
 
 
 _MAPPED = frozenset(TABLE) | {"RCOU", "XKF2"}

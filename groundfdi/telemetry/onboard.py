@@ -28,6 +28,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from ..atmosphere import isa_density
 from ..errors import SourceError
 from .decode import FALLBACK_S
@@ -213,3 +215,36 @@ def open_onboard(path: str | Path, kind: str, configure: Configure) -> OnboardLo
     else:
         raise OnboardError(f"{path}: not an onboard log")
     return read(path, configure)
+
+
+@dataclass
+class Topic:
+    """One message's or topic's samples, read whole: times, SI values, which field fed each signal."""
+
+    t: np.ndarray  # boot time, s
+    signals: list[str]
+    fields: dict[str, str]  # signal -> "MESSAGE.Field"
+    values: np.ndarray  # one column per signal
+    order: np.ndarray | None = None  # position in the log (DataFlash: file offset) to merge by, else t
+
+
+def merge(topics: dict[str, Topic]) -> Iterator[Sample]:
+    """Every topic's samples in log order (``order``, else time; a stable sort: equal keys keep the
+    topics' order); a NaN value (the log's "no value") is left out of its sample."""
+    if not topics:
+        return
+    names = list(topics)
+    keys = np.concatenate([tp.order if tp.order is not None else tp.t for tp in topics.values()])
+    t = np.concatenate([tp.t for tp in topics.values()])
+    src = np.concatenate([np.full(tp.t.size, i) for i, tp in enumerate(topics.values())])
+    row = np.concatenate([np.arange(tp.t.size) for tp in topics.values()])
+    order = np.argsort(keys, kind="stable")
+    rows = []
+    for tp in topics.values():
+        nan = bool(np.isnan(tp.values).any())
+        rows.append([[(s, v) for s, v in zip(tp.signals, r, strict=True) if not nan or v == v]
+                     for r in tp.values.tolist()])
+    for tt, si, ri in zip(t[order].tolist(), src[order].tolist(), row[order].tolist(), strict=True):
+        u = rows[si][ri]
+        if u:
+            yield tt, names[si], u

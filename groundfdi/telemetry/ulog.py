@@ -17,8 +17,6 @@ from __future__ import annotations
 
 import contextlib
 import io
-from collections.abc import Iterator
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -26,7 +24,7 @@ import numpy as np
 
 from ..atmosphere import airspeed_from_dp
 from .mapping import ServoMap, TelemetryMap
-from .onboard import Configure, Decimator, OnboardError, OnboardLog, Sample, Sources, source_rates, timed_stream
+from .onboard import Configure, Decimator, OnboardError, OnboardLog, Sources, Topic, merge, source_rates, timed_stream
 from .vehicle import type_name
 
 Row = tuple[str, str, float, float]
@@ -107,23 +105,15 @@ def read_ulog(path: str | Path, configure: Configure) -> OnboardLog:
     feeds = {name: st.signals for name, st in streams.items()}
     dec = Decimator(source_rates(feeds, design_hz))
     names = {(src, s): f for src, st in streams.items() for s, f in st.fields.items()}
-    log.samples = timed_stream(_merge(streams), dec, Sources(ORDER), log, names)
+    log.samples = timed_stream(merge(streams), dec, Sources(ORDER), log, names)
     log.stats["records"] = sum(st.t.size for st in streams.values())
     return log
 
 
-@dataclass
-class _Topic:
-    t: np.ndarray  # boot time, s
-    signals: list[str]
-    fields: dict[str, str]  # signal -> "topic.field"
-    values: np.ndarray  # one column per signal
-
-
-def _topic_streams(ul: Any, tm: TelemetryMap, params: dict[str, float], log: OnboardLog) -> dict[str, _Topic]:
+def _topic_streams(ul: Any, tm: TelemetryMap, params: dict[str, float], log: OnboardLog) -> dict[str, Topic]:
     """Per mapped topic (instance 0): its samples' times and SI values."""
     want_rpm = tm.engine_esc_index
-    out: dict[str, _Topic] = {}
+    out: dict[str, Topic] = {}
     for d in ul.data_list:
         name = d.name
         inst = want_rpm if name == "rpm" else 0
@@ -149,7 +139,7 @@ def _topic_streams(ul: Any, tm: TelemetryMap, params: dict[str, float], log: Onb
         if not cols or not keep.any():
             continue
         sigs = list(cols)
-        out[name] = _Topic(t[keep], sigs, fields, np.column_stack([cols[s] for s in sigs])[keep])
+        out[name] = Topic(t[keep], sigs, fields, np.column_stack([cols[s] for s in sigs])[keep])
     return out
 
 
@@ -209,24 +199,3 @@ def _servo(name: str, sig: str, sm: ServoMap, data: dict[str, np.ndarray], param
     unit = 0.01 if sig == "throttle" else np.pi / 180
     cols[sig] = (pwm - sm.trim_us) * (sm.sign / sm.us_per_deg * unit)
     fields[sig] = f"{name}.{fld}"
-
-
-def _merge(streams: dict[str, _Topic]) -> Iterator[Sample]:
-    """Every topic's samples in time order (a stable sort: topics of equal time keep their order)."""
-    if not streams:
-        return
-    names = list(streams)
-    ts = [streams[n].t for n in names]
-    t = np.concatenate(ts)
-    src = np.concatenate([np.full(a.size, i) for i, a in enumerate(ts)])
-    row = np.concatenate([np.arange(a.size) for a in ts])
-    order = np.argsort(t, kind="stable")
-    rows = []
-    for n in names:
-        sigs, mat = streams[n].signals, streams[n].values
-        nan = np.isnan(mat).any()
-        rows.append([[(s, v) for s, v in zip(sigs, r, strict=True) if not nan or v == v] for r in mat.tolist()])
-    for tt, si, ri in zip(t[order].tolist(), src[order].tolist(), row[order].tolist(), strict=True):
-        u = rows[si][ri]
-        if u:
-            yield tt, names[si], u

@@ -1,0 +1,119 @@
+"""Onboard-log replay throughput: groundfdi replay of a .bin / .ulg vs the bare DFReader / pyulog
+parse of the same file, in the same run.
+
+    python benchmarks/onboard_throughput.py [--minutes 30] [--repeat 3] [--update-docs]
+
+Writes the engine airframe's simulated flight (banshee_nominal, repeated end to end with the
+boot clock running on, to ``--minutes``) as a DataFlash and a ULog file, then times, best of
+``--repeat``:
+
+- baseline: DataFlash ``DFReader_binary(path)`` and ``recv_msg()`` to the end; ULog
+  ``pyulog.ULog(path)`` (pyulog parses the whole file into arrays);
+- groundfdi, health only: ``replay(path, airframe=<the engine profile with only health>)``:
+  reading, the mapping table, decimation, the aircraft's bookkeeping, health and alarms;
+- groundfdi, full profile: ``replay(path, airframe="banshee")`` (health and airspeed).
+
+Goal: the health-only replay within 1.5x of the bare parse.
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import struct
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from replay_throughput import best_of, health_profile  # noqa: E402
+
+from groundfdi.replay import replay  # noqa: E402
+from groundfdi.sim import simulate  # noqa: E402
+from groundfdi.sim.onboard_logs import tlog_to_onboard  # noqa: E402
+from groundfdi.telemetry.tlog import tlog_records  # noqa: E402
+
+
+def dfreader_parse(path: Path) -> int:
+    from pymavlink import DFReader
+
+    r = DFReader.DFReader_binary(str(path), zero_time_base=True)
+    n = 0
+    while r.recv_msg() is not None:
+        n += 1
+    r.close()
+    return n
+
+
+def pyulog_parse(path: Path) -> int:
+    from pyulog import ULog
+
+    return sum(len(d.data["timestamp"]) for d in ULog(str(path)).data_list)
+
+
+def long_tlog(tmp: Path, minutes: float) -> Path:
+    """banshee_nominal end to end until ``minutes``; each copy's record and boot times shifted on."""
+    one, _ = simulate("banshee_nominal", tmp / "one.tlog")
+    recs = tlog_records(one)
+    span = recs[-1][0] - recs[0][0] + 0.04
+    copies = max(1, int(round(minutes * 60 / span)))
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+    parser = mavlink2.MAVLink(None)
+    out = bytearray()
+    for k in range(copies):
+        shift = k * span
+        for t, frame in recs:
+            m = parser.decode(bytearray(frame))
+            for fld, scale in (("time_boot_ms", 1e3), ("time_usec", 1e6)):
+                if hasattr(m, fld) and getattr(m, fld):
+                    setattr(m, fld, int(getattr(m, fld) + shift * scale))
+            mav = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
+            mav.seq = m.get_seq()
+            out += struct.pack(">Q", int(round((t + shift) * 1e6))) + bytes(m.pack(mav))
+    p = tmp / "long.tlog"
+    p.write_bytes(bytes(out))
+    return p
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--minutes", type=float, default=30.0)
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--update-docs", action="store_true")
+    a = ap.parse_args()
+    lines = []
+    with tempfile.TemporaryDirectory() as d:
+        tmp = Path(d)
+        tl = long_tlog(tmp, a.minutes)
+        prof = str(health_profile(tmp))
+        for kind, suf, parse, what in (("dataflash", ".bin", dfreader_parse, "DFReader recv_msg to the end"),
+                                       ("ulog", ".ulg", pyulog_parse, "pyulog.ULog(path)")):
+            log = tlog_to_onboard(tl, tmp / f"long{suf}", kind, 1)
+            t_base, n = best_of(a.repeat, lambda log=log, parse=parse: parse(log))
+            t_health, res = best_of(a.repeat, lambda log=log: replay(log, airframe=prof))
+            t_full, res_full = best_of(a.repeat, lambda log=log: replay(log, airframe="banshee"))
+            dur = res.report["duration_s"]
+            lines += [
+                f"- {kind} ({suf}): {dur / 60:.0f} min, {n} records, {log.stat().st_size / 1e6:.1f} MB; "
+                f"bare parse ({what}) {t_base:.2f} s",
+                f"  - replay, health only: {t_health:.2f} s, {dur / t_health:.0f}x real time, "
+                f"**{t_health / t_base:.2f}x the parse** (goal <= 1.5)",
+                f"  - replay, full profile (health + airspeed): {t_full:.2f} s, {dur / t_full:.0f}x real time, "
+                f"{t_full / t_base:.2f}x the parse; alarms: "
+                f"{sum(1 for e in res_full.events if e['state'] == 'raised' and e['severity'] != 'info')}",
+            ]
+    lines.append(f"- machine: {platform.processor() or platform.machine()}, Python {platform.python_version()}, "
+                 f"best of {a.repeat}")
+    print("\n".join(lines))
+    if a.update_docs:
+        from _docs import update_section
+
+        update_section("onboard-log replay throughput (issue 16)", "\n".join(lines),
+                       "python benchmarks/onboard_throughput.py --update-docs")
+
+
+if __name__ == "__main__":
+    main()
