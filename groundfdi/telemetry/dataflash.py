@@ -28,15 +28,11 @@ from ..units import DEG2RAD
 from .mapping import ServoMap, TelemetryMap
 from .onboard import (
     Configure,
-    Decimator,
     OnboardError,
     OnboardLog,
-    Sources,
     Topic,
-    merge,
+    prepare,
     servo_map_from_params,
-    source_rates,
-    timed_stream,
 )
 from .vehicle import type_name
 
@@ -125,9 +121,7 @@ def read_dataflash(path: str | Path, configure: Configure) -> OnboardLog:
         raise OnboardError(f"{p}: DataFlash formats not readable ({type(e).__name__}: {e})") from None
     finally:
         reader.close()
-    dec = Decimator(source_rates({k: tp.signals for k, tp in topics.items()}, design_hz))
-    names = {(k, sig): f for k, tp in topics.items() for sig, f in tp.fields.items()}
-    log.samples = timed_stream(merge(topics), dec, Sources(ORDER), log, names)
+    log.samples = prepare(topics, design_hz, ORDER, log)
     return log
 
 

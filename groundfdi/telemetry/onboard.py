@@ -11,9 +11,10 @@ What is shared here:
 
 - the format, chosen by content (``sniff``): ULog starts with ``ULOG_MAGIC``, DataFlash with the
   FMT record's header ``DATAFLASH_MAGIC``; a ``.tlog`` is a tlog only when it is neither;
-- ``Sources``: several messages feeding one signal (ARSP then ASP2; POS then GPS altitude) are
+- ``prepare``: several messages feeding one signal (ARSP then ASP2; POS then GPS altitude) are
   chosen as the MAVLink decoder chooses: a less preferred one only while the preferred ones have
-  been silent for ``decode.FALLBACK_S``;
+  been silent for ``decode.FALLBACK_S``; the ISA density comes with each altitude; all on whole
+  arrays (both readers read a log whole into one ``Topic`` per message), then merged in log order;
 - ``Decimator``: onboard logs carry sensors at their own rate (IMU 25-400 Hz); each source is
   thinned to the highest rate one of the profile's pipelines was designed for
   (``Pipeline.design_rates_hz``; docs/telemetry.md "Onboard logs: rates");
@@ -23,6 +24,7 @@ What is shared here:
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -90,25 +92,6 @@ class OnboardLog:
                 "read_stats": dict(self.stats)}
 
 
-class Sources:
-    """Which of several sources of one signal may feed it now (the MAVLink decoder's rule)."""
-
-    def __init__(self, order: dict[str, list[str]]) -> None:
-        self.prio = {(sig, src): i for sig, srcs in order.items() for i, src in enumerate(srcs)}
-        self.seen: dict[tuple[str, int], float] = {}
-
-    def allow(self, signal: str, source: str, t: float) -> bool:
-        prio = self.prio.get((signal, source))
-        if prio is None:
-            return True
-        self.seen[(signal, prio)] = t
-        for better in range(prio):
-            ts = self.seen.get((signal, better))
-            if ts is not None and t - ts <= FALLBACK_S:
-                return False
-        return True
-
-
 class Decimator:
     """Thins each source to its target rate (``max_hz[source]``; a source not listed is kept whole).
 
@@ -121,6 +104,13 @@ class Decimator:
         self.dt = {k: 1.0 / hz for k, hz in max_hz.items() if hz > 0}
         self.due: dict[str, float] = {}
         self.dropped = 0
+
+    def mask(self, source: str, t: np.ndarray) -> np.ndarray:
+        """``keep`` over a source's sample times, as a boolean mask."""
+        if source not in self.dt:
+            return np.ones(t.size, dtype=bool)
+        keep = self.keep
+        return np.fromiter((keep(source, x) for x in t.tolist()), dtype=bool, count=t.size)
 
     def keep(self, source: str, t: float) -> bool:
         dt = self.dt.get(source)
@@ -161,31 +151,45 @@ def servo_map_from_params(channel: int, trim_us: float | None, reversed_: bool,
     return sm
 
 
-def timed_stream(per_source: Iterator[Sample], decimator: Decimator, sources: Sources,
-                 log: OnboardLog, names: dict[tuple[str, str], str]) -> Iterator[Sample]:
-    """The samples of ``per_source`` thinned by ``decimator`` and filtered by ``sources``; records
-    in ``log.fed`` which field fed which signal (``names``: (source, signal) -> "SRC.Field")."""
+def prepare(topics: dict[str, Topic], design_hz: dict[str, float], order: dict[str, list[str]],
+            log: OnboardLog) -> Iterator[Sample]:
+    """The samples of ``topics`` on whole arrays: each thinned to its target rate (``Decimator``),
+    a less preferred source of a signal (``order``) blanked while a better one has been heard within
+    ``decode.FALLBACK_S`` (``Sources``' rule), the ISA density added beside each altitude; then
+    merged in log order. ``log.fed`` says which field fed which signal, ``log.stats`` what was thinned."""
+    dec = Decimator(source_rates({k: tp.signals for k, tp in topics.items()}, design_hz))
+    for name, tp in list(topics.items()):
+        keep = dec.mask(name, tp.t)
+        if not keep.all():
+            topics[name] = Topic(tp.t[keep], tp.signals, tp.fields, tp.values[keep],
+                                 None if tp.order is None else tp.order[keep])
+    for sig, srcs in order.items():
+        present = [k for k in srcs if k in topics and sig in topics[k].signals]
+        for i, name in enumerate(present[1:], 1):
+            tp = topics[name]
+            heard = np.zeros(tp.t.size, dtype=bool)
+            for better in present[:i]:
+                b = topics[better]
+                bt = np.sort(b.t[~np.isnan(b.values[:, b.signals.index(sig)])])
+                k = np.searchsorted(bt, tp.t, side="right") - 1
+                heard |= (k >= 0) & (tp.t - bt[np.clip(k, 0, None)] <= FALLBACK_S) if bt.size else False
+            tp.values[heard, tp.signals.index(sig)] = np.nan
     counts: dict[tuple[str, str], int] = {}
-    keep, allow = decimator.keep, sources.allow
-    try:
-        for t, src, updates in per_source:
-            if not keep(src, t):
-                continue
-            out = [(s, v) for s, v in updates if allow(s, src, t)]
-            if not out:
-                continue
-            alt = None
-            for s, v in out:
-                k = (s, src)
-                counts[k] = counts.get(k, 0) + 1
-                if s == "alt":
-                    alt = v
-            if alt is not None:  # ISA density from the altitude, as the MAVLink decoder
-                out.append(("rho", isa_density(alt)))
-            yield t, src, out
-    finally:
-        log.stats["decimated"] = decimator.dropped
-        log.fed.update(_fed(counts, names))
+    names: dict[tuple[str, str], str] = {}
+    for name, tp in list(topics.items()):
+        if "alt" in tp.signals and "rho" not in tp.signals:
+            alt = tp.values[:, tp.signals.index("alt")]
+            rho = np.array([isa_density(a) if a == a else math.nan for a in alt.tolist()])
+            topics[name] = tp = Topic(tp.t, [*tp.signals, "rho"], tp.fields, np.column_stack([tp.values, rho]),
+                                      tp.order)
+        for j, sig in enumerate(tp.signals):
+            n = int(np.count_nonzero(~np.isnan(tp.values[:, j])))
+            if n and sig != "rho":
+                counts[(sig, name)] = n
+                names[(name, sig)] = tp.fields.get(sig, name)
+    log.fed.update(_fed(counts, names))
+    log.stats["decimated"] = dec.dropped
+    return merge(topics)
 
 
 def _fed(counts: dict[tuple[str, str], int], names: dict[tuple[str, str], str]) -> dict[str, str]:

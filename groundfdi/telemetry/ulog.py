@@ -24,7 +24,7 @@ import numpy as np
 
 from ..atmosphere import airspeed_from_dp
 from .mapping import ServoMap, TelemetryMap
-from .onboard import Configure, Decimator, OnboardError, OnboardLog, Sources, Topic, merge, source_rates, timed_stream
+from .onboard import Configure, OnboardError, OnboardLog, Topic, prepare
 from .vehicle import type_name
 
 Row = tuple[str, str, float, float]
@@ -102,10 +102,7 @@ def read_ulog(path: str | Path, configure: Configure) -> OnboardLog:
     if log.stats["corrupt"]:
         log.warnings.append(f"{p}: ULog damaged (pyulog found corruption); replayed what it could read")
     streams = _topic_streams(ul, tm, params, log)
-    feeds = {name: st.signals for name, st in streams.items()}
-    dec = Decimator(source_rates(feeds, design_hz))
-    names = {(src, s): f for src, st in streams.items() for s, f in st.fields.items()}
-    log.samples = timed_stream(merge(streams), dec, Sources(ORDER), log, names)
+    log.samples = prepare(streams, design_hz, ORDER, log)
     log.stats["records"] = sum(st.t.size for st in streams.values())
     return log
 
