@@ -240,3 +240,16 @@ def test_the_same_flight_gives_the_same_alarms_in_three_formats():
     for suf in (".bin", ".ulg"):
         assert [(f, s) for f, s, _ in runs[suf]] == [(f, s) for f, s, _ in ref], suf
         assert max(abs(a[2] - b[2]) for a, b in zip(runs[suf], ref, strict=True)) < 0.1, suf
+
+
+def test_both_tables_are_in_the_docs():
+    from groundfdi.telemetry import dataflash, ulog
+
+    doc = (Path(__file__).resolve().parent.parent / "docs" / "telemetry.md").read_text()
+    for msg, rows in dataflash.TABLE.items():
+        for _sig, fld, _k, _o in rows:
+            assert f"{msg}." in doc and fld in doc, (msg, fld)
+    for topic, rows in ulog.TABLE.items():
+        assert topic in doc, topic
+        for _sig, fld, _k, _o in rows:
+            assert fld.split("[")[0] in doc, (topic, fld)
