@@ -253,3 +253,18 @@ def test_both_tables_are_in_the_docs():
         assert topic in doc, topic
         for _sig, fld, _k, _o in rows:
             assert fld.split("[")[0] in doc, (topic, fld)
+
+
+def test_calibration_reads_an_onboard_log_as_the_tlog(short_flights):
+    """``calibrate``'s driver: the airdata pipeline's recorded series from the .bin equal the tlog's."""
+    from groundfdi.calibrate.driver import record_log
+
+    tl, prof, files = short_flights["airdata_table2"]
+    ref = record_log(tl, prof).series["airdata"]
+    got = record_log(files["dataflash"], prof).series["airdata"]
+    assert ref["t"].size > 500 and abs(ref["t"].size - got["t"].size) <= 1
+    n = min(ref["t"].size, got["t"].size)
+    for k in ("C_V", "C_alpha", "C_beta"):
+        a, b = ref[k][:n], got[k][:n]
+        ok = ~np.isnan(a)
+        assert ok.sum() > 100 and np.allclose(a[ok], b[ok], rtol=0.05, atol=0.05), k

@@ -5,11 +5,15 @@
 Every message's ``TimeUS`` (µs since boot; ``TimeMS`` in old logs) is the boot clock, the time
 base of the MAVLink decoder's ``time_boot_ms``. Instances: only the first sensor (``I`` = 0, EKF
 core ``C`` = 0; RPM instance = the profile's ``engine_esc_index``); ASP2 (a second pitot, older
-logs) feeds the airspeed only while ARSP is silent, GPS altitude only while POS is. A quiet NaN
-(ArduPilot's "no value") is skipped. RCOU channels go through the profile's PWM maps; where the
-profile gives none, ``SERVOn_FUNCTION`` (77 left elevon, 78 right, 70 throttle), ``SERVOn_TRIM``
-and ``SERVOn_REVERSED`` from the log's parameters make one (reported in ``params_used``).
-DFReader's own messages about skipped bytes are counted, not printed.
+logs) feeds the airspeed only while ARSP is silent, GPS altitude only while POS is (``ORDER``). A
+quiet NaN (ArduPilot's "no value") is skipped. RCOU channels go through the profile's PWM maps;
+where the profile gives none, ``SERVOn_FUNCTION`` (77 left elevon, 78 right), ``SERVOn_TRIM`` and
+``SERVOn_REVERSED`` from the log's parameters make one (reported in ``params_used``).
+
+DFReader reads the formats (FMT, FMTU), indexes every type's records (its fast indexer skips
+bytes that are not a record), finds the parameters, banner and vehicle type (PARM, MSG, VER); the
+mapped messages are then unpacked whole with numpy from DFReader's index and formats, one array
+per field, and merged in file order (``onboard.prepare``). DFReader's prints are counted, not shown.
 """
 
 from __future__ import annotations
