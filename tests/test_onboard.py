@@ -268,3 +268,10 @@ def test_calibration_reads_an_onboard_log_as_the_tlog(short_flights):
         a, b = ref[k][:n], got[k][:n]
         ok = ~np.isnan(a)
         assert ok.sum() > 100 and np.allclose(a[ok], b[ok], rtol=0.05, atol=0.05), k
+
+
+def test_decimator_mask_is_keep_on_an_array():
+    rng = np.random.default_rng(5)
+    t = np.sort(rng.uniform(0.0, 20.0, 3000))
+    a, b = Decimator({"X": 30.0}), Decimator({"X": 30.0})
+    assert np.array_equal(a.mask("X", t), [b.keep("X", float(x)) for x in t]) and a.dropped == b.dropped > 0

@@ -125,6 +125,8 @@ def read_dataflash(path: str | Path, configure: Configure) -> OnboardLog:
         raise OnboardError(f"{p}: DataFlash formats not readable ({type(e).__name__}: {e})") from None
     finally:
         reader.close()
+    if topics:  # (a data record before the first PARM / MSG: the log starts there)
+        log.start_s = min(log.start_s, *(float(tp.t.min()) for tp in topics.values()))
     log.samples = prepare(topics, design_hz, ORDER, log)
     return log
 

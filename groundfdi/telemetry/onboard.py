@@ -107,10 +107,26 @@ class Decimator:
 
     def mask(self, source: str, t: np.ndarray) -> np.ndarray:
         """``keep`` over a source's sample times, as a boolean mask."""
-        if source not in self.dt:
+        dt = self.dt.get(source)
+        if dt is None:
             return np.ones(t.size, dtype=bool)
-        keep = self.keep
-        return np.fromiter((keep(source, x) for x in t.tolist()), dtype=bool, count=t.size)
+        half = 0.5 * dt
+        due = self.due.get(source)
+        out = []
+        for x in t.tolist():  # (``keep``'s rule, inlined: this runs once per sample of the log)
+            if due is None:
+                due = x + dt
+                out.append(True)
+            elif x < due - half:
+                out.append(False)
+            else:
+                due = max(due + dt, x + half)
+                out.append(True)
+        if due is not None:
+            self.due[source] = due
+        mask = np.array(out, dtype=bool)
+        self.dropped += int(mask.size - np.count_nonzero(mask))
+        return mask
 
     def keep(self, source: str, t: float) -> bool:
         dt = self.dt.get(source)
