@@ -37,7 +37,9 @@ def cmd_replay(a: argparse.Namespace) -> int:
     if show:
         from rich.progress import BarColumn, Progress, TimeRemainingColumn
 
-        est = max(1, size // 45)  # ~45 bytes a record
+        from .telemetry.onboard import sniff
+
+        est = max(1, size // (24 if sniff(a.log) else 45))  # ~45 bytes a tlog record, ~24 an onboard sample
         with Progress("[progress.description]{task.description}", BarColumn(), TimeRemainingColumn(),
                       console=con, transient=True) as prog:
             task = prog.add_task(Path(a.log).name, total=est)

@@ -275,3 +275,11 @@ def test_decimator_mask_is_keep_on_an_array():
     t = np.sort(rng.uniform(0.0, 20.0, 3000))
     a, b = Decimator({"X": 30.0}), Decimator({"X": 30.0})
     assert np.array_equal(a.mask("X", t), [b.keep("X", float(x)) for x in t]) and a.dropped == b.dropped > 0
+
+
+def test_logged_airspeed_and_servo_parameters_are_reported(short_flights, tmp_path):
+    tl, _prof, _ = short_flights["banshee_step"]
+    p = tlog_to_onboard(tl, tmp_path / "p.bin", "dataflash", 1, params={"ARSPD_RATIO": 1.87, "SERVO3_TRIM": 1100})
+    ob = replay(p).report["onboard"]
+    assert ob["params_logged"]["ARSPD_RATIO"] == pytest.approx(1.87, rel=1e-6)
+    assert ob["params_logged"]["SERVO3_TRIM"] == 1100 and "ARSPD_RATIO" not in ob["params_used"]

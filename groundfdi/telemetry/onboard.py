@@ -42,6 +42,10 @@ DATAFLASH_MAGIC = b"\xa3\x95\x80"
 #: an onboard source feeding only signals no pipeline declares a design rate for is thinned to this
 DEFAULT_MAX_HZ = 50.0
 
+#: logged parameters the report lists (what the airspeed and surfaces were set up with), used or not:
+#: ARSPD_RATIO is already applied in ArduPilot's ARSP.Airspeed, so it is shown, never applied again
+REPORTED_PARAMS = ("ARSPD_", "SERVO", "ASPD_", "PWM_MAIN_", "PWM_AUX_", "SYSID_THISMAV", "MAV_SYS_ID", "MAV_TYPE")
+
 Updates = list[tuple[str, float]]
 Sample = tuple[float, str, Updates]
 
@@ -66,7 +70,7 @@ def sniff(path: str | Path) -> str | None:
 
 @dataclass
 class OnboardLog:
-    """One onboard log, read: what it is and its samples (consumed once, in time order)."""
+    """One onboard log, read: what it is and its samples (consumed once, in log order)."""
 
     path: str
     format: str  # "DataFlash" | "ULog"
@@ -77,7 +81,7 @@ class OnboardLog:
     start_s: float  # boot time of the log's first record: the report's t = 0
     samples: Iterable[Sample]
     params: dict[str, float] = field(default_factory=dict)
-    #: signal -> "MESSAGE.Field" (or "topic.field") that fed it: filled as the samples are consumed
+    #: signal -> "MESSAGE.Field" (or "topic.field") that fed it (``prepare`` fills it)
     fed: dict[str, str] = field(default_factory=dict)
     #: parameters the reader used where the profile leaves a value open: name -> what it set
     params_used: dict[str, str] = field(default_factory=dict)
@@ -86,10 +90,11 @@ class OnboardLog:
 
     def summary(self) -> dict[str, Any]:
         """The report's ``onboard`` block."""
+        logged = {k: v for k, v in sorted(self.params.items()) if k.startswith(REPORTED_PARAMS)}
         return {"format": self.format, "autopilot": self.autopilot, "vehicle": self.vehicle,
                 "sysid": self.sysid, "mav_type": self.mav_type,
                 "signals": dict(sorted(self.fed.items())), "params_used": dict(sorted(self.params_used.items())),
-                "read_stats": dict(self.stats)}
+                "params_logged": logged, "read_stats": dict(self.stats)}
 
 
 class Decimator:
@@ -171,7 +176,7 @@ def prepare(topics: dict[str, Topic], design_hz: dict[str, float], order: dict[s
             log: OnboardLog) -> Iterator[Sample]:
     """The samples of ``topics`` on whole arrays: each thinned to its target rate (``Decimator``),
     a less preferred source of a signal (``order``) blanked while a better one has been heard within
-    ``decode.FALLBACK_S`` (``Sources``' rule), the ISA density added beside each altitude; then
+    ``decode.FALLBACK_S`` (the MAVLink decoder's rule), the ISA density added beside each altitude; then
     merged in log order. ``log.fed`` says which field fed which signal, ``log.stats`` what was thinned."""
     dec = Decimator(source_rates({k: tp.signals for k, tp in topics.items()}, design_hz))
     for name, tp in list(topics.items()):
