@@ -203,9 +203,11 @@ def test_a_header_and_nothing_else_is_one_line(tmp_path, head):
     assert str(p) in str(e.value) and "\n" not in str(e.value)
 
 
-def test_a_multirotor_log_is_not_diagnosed(short_flights, tmp_path):
+@pytest.mark.parametrize("kind", list(KINDS))
+def test_a_multirotor_log_is_not_diagnosed(short_flights, tmp_path, kind):
     tl, _prof, _ = short_flights["banshee_step"]
-    p = tlog_to_onboard(tl, tmp_path / "copter.bin", "dataflash", 1, banner="ArduCopter V4.5.7")
+    params = {"MAV_TYPE": 2} if kind == "ulog" else None  # PX4: MAV_TYPE_QUADROTOR; ArduPilot: the banner
+    p = tlog_to_onboard(tl, tmp_path / f"copter{KINDS[kind]}", kind, 1, params=params, banner="ArduCopter V4.5.7")
     rep = replay(p).report
     assert rep["aircraft"] == [] and rep["warnings"] == ["sys1 is a quadrotor: not diagnosed"]
 
