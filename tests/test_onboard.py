@@ -55,12 +55,12 @@ def decoded(tlog: Path, tm: TelemetryMap) -> dict[str, list[tuple[float, float]]
 
 @pytest.fixture(scope="module")
 def short_flights(tmp_path_factory):
-    """12 s of three replay_logs flights, as tlog, .bin and .ulg."""
+    """15 s of three replay_logs flights, as tlog, .bin and .ulg."""
     d = tmp_path_factory.mktemp("onboard")
     out = {}
     for name, profile in (("banshee_step", "banshee"), ("airdata_table2", "citation"),
                           ("vireo_left_stuck_turn", "vireo")):
-        tl = cut_tlog(LOGS / f"{name}.tlog", d / f"{name}.tlog", 12.0)
+        tl = cut_tlog(LOGS / f"{name}.tlog", d / f"{name}.tlog", 15.0)
         prof = load_profile(profile)
         sysid = {"banshee": 1, "citation": 2, "vireo": 3}[profile]
         files = {k: tlog_to_onboard(tl, d / f"{name}{suf}", k, sysid, prof.telemetry.airspeed_kind)
@@ -232,16 +232,17 @@ def test_a_log_without_the_needed_sensors_raises_nothing(tmp_path):
         replay(p, airframe="banshee")
 
 
-def test_the_same_flight_gives_the_same_alarms_in_three_formats():
-    """replay_logs' elevon flight as .tlog, .bin and .ulg: the same alarms, raised and cleared
-    within 0.1 s of each other (the detection window of its truth file is 9 s)."""
-    runs = {suf: [(e["fault"], e["state"], e["t"]) for e in replay(LOGS / f"vireo_left_stuck_turn{suf}").events
-                  if e["severity"] != "info"] for suf in (".tlog", ".bin", ".ulg")}
-    ref = runs[".tlog"]
-    assert any(f == "left_elevon_stuck" for f, _, _ in ref)
-    for suf in (".bin", ".ulg"):
-        assert [(f, s) for f, s, _ in runs[suf]] == [(f, s) for f, s, _ in ref], suf
-        assert max(abs(a[2] - b[2]) for a, b in zip(runs[suf], ref, strict=True)) < 0.1, suf
+def test_the_same_flight_gives_the_same_alarms_in_three_formats(short_flights):
+    """The first 15 s of replay_logs' air-data flight (three faults from 10 s) as .tlog, .bin and
+    .ulg: the same alarms, each within 0.1 s of the tlog's (detection windows of 3 to 6 s in its truth file)."""
+    tl, _prof, files = short_flights["airdata_table2"]
+    runs = {k: [(e["fault"], e["state"], e["t"]) for e in replay(p).events if e["severity"] != "info"]
+            for k, p in (("tlog", tl), *files.items())}
+    ref = runs["tlog"]
+    assert {f for f, s, _ in ref if s == "raised"} == {"airspeed_sensor", "aoa_sensor", "sideslip_sensor"}
+    for kind in KINDS:
+        assert [(f, s) for f, s, _ in runs[kind]] == [(f, s) for f, s, _ in ref], kind
+        assert max(abs(a[2] - b[2]) for a, b in zip(runs[kind], ref, strict=True)) < 0.1, kind
 
 
 def test_both_tables_are_in_the_docs():
