@@ -37,6 +37,7 @@ from .onboard import (
     Topic,
     prepare,
     servo_map_from_params,
+    system_id,
 )
 from .vehicle import type_name
 
@@ -112,7 +113,7 @@ def read_dataflash(path: str | Path, configure: Configure) -> OnboardLog:
     except Exception as e:  # DFReader raises what it meets: struct errors, bad FMT, index errors
         raise OnboardError(f"{p}: not a readable DataFlash log ({type(e).__name__}: {e})") from None
     params, vehicle, mav_type, start = _header(reader, counter)
-    sysid = int(params.get("SYSID_THISMAV", 1) or 1)
+    sysid = system_id(params.get("SYSID_THISMAV"))
     log = OnboardLog(p, "DataFlash", "ArduPilot", sysid, mav_type, vehicle, start, [], params)
     conf = configure(log)
     if conf is None:

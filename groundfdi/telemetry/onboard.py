@@ -148,6 +148,11 @@ class Decimator:
         return True
 
 
+def system_id(param: float | None) -> int:
+    """The MAVLink system id a log's parameter gives (1 when absent or not 1-255)."""
+    return int(param) if param is not None and 1 <= param <= 255 else 1
+
+
 def source_rates(feeds: dict[str, Iterable[str]], design_hz: dict[str, float]) -> dict[str, float]:
     """Target rate per source: the highest design rate of the signals it feeds (``DEFAULT_MAX_HZ``
     for a source feeding none with a design rate)."""

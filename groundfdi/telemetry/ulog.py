@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import math
 from pathlib import Path
 from typing import Any
 
@@ -24,7 +25,7 @@ import numpy as np
 
 from ..atmosphere import airspeed_from_dp
 from .mapping import ServoMap, TelemetryMap
-from .onboard import Configure, OnboardError, OnboardLog, Topic, prepare
+from .onboard import Configure, OnboardError, OnboardLog, Topic, prepare, system_id
 from .vehicle import type_name
 
 Row = tuple[str, str, float, float]
@@ -79,19 +80,21 @@ def read_ulog(path: str | Path, configure: Configure) -> OnboardLog:
     from pyulog import ULog
 
     p = str(path)
-    topics = sorted(set(TABLE) | set(COMPUTED) | {"vehicle_status"})
+    topics = sorted(set(TABLE) | set(COMPUTED))
     noise = io.StringIO()
     try:
         with contextlib.redirect_stdout(noise), contextlib.redirect_stderr(noise):
             ul = ULog(p, topics, disable_str_exceptions=True)
     except Exception as e:  # pyulog raises ULogException, struct and index errors on damaged files
         raise OnboardError(f"{p}: not a readable ULog ({type(e).__name__}: {e})") from None
-    params = {k: float(v) for k, v in ul.initial_parameters.items() if isinstance(v, (int, float))}
+    params = {k: float(v) for k, v in ul.initial_parameters.items()
+              if isinstance(v, (int, float)) and math.isfinite(v)}
     mav = params.get("MAV_TYPE")
+    mav = int(mav) if mav is not None and 0 <= mav < 256 else None
     info = ul.msg_info_dict
     vehicle = " ".join(str(info[k]) for k in ("sys_name", "ver_sw_release", "ver_sw") if k in info)
-    log = OnboardLog(p, "ULog", "PX4", int(params.get("MAV_SYS_ID", 1) or 1),
-                     type_name(int(mav)) if mav is not None else None, vehicle.strip(),
+    log = OnboardLog(p, "ULog", "PX4", system_id(params.get("MAV_SYS_ID")),
+                     type_name(mav) if mav is not None else None, vehicle.strip(),
                      ul.start_timestamp * 1e-6, [], params)
     conf = configure(log)
     if conf is None:
