@@ -85,6 +85,7 @@ def main() -> None:
     ap.add_argument("--update-docs", action="store_true")
     a = ap.parse_args()
     lines = []
+    ratios: dict[str, float] = {}
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
         tl = long_tlog(tmp, a.minutes)
@@ -96,6 +97,8 @@ def main() -> None:
             t_health, res = best_of(a.repeat, lambda log=log: replay(log, airframe=prof))
             t_full, res_full = best_of(a.repeat, lambda log=log: replay(log, airframe="banshee"))
             dur = res.report["duration_s"]
+            ratios[kind] = t_health / t_base
+            per_sample = (t_health - t_base) / max(1, res.report["messages"]) * 1e6
             lines += [
                 f"- {kind} ({suf}): {dur / 60:.0f} min, {n} records, {log.stat().st_size / 1e6:.1f} MB; "
                 f"bare parse ({what}) {t_base:.2f} s",
@@ -104,7 +107,14 @@ def main() -> None:
                 f"  - replay, full profile (health + airspeed): {t_full:.2f} s, {dur / t_full:.0f}x real time, "
                 f"{t_full / t_base:.2f}x the parse; alarms: "
                 f"{sum(1 for e in res_full.events if e['state'] == 'raised' and e['severity'] != 'info')}",
+                f"  - beyond the parse, health-only replay costs {per_sample:.1f} µs per sample "
+                f"({res.report['messages']} samples after thinning): the aircraft's per-sample path "
+                "(range check, store, rate, pipeline steps), the same as a tlog's",
             ]
+    lines.append(f"- pyulog parses each topic into numpy arrays at once, DFReader builds one Python object per "
+                 f"record: health-only replay is {ratios['dataflash']:.2f}x DFReader's parse and "
+                 f"{ratios['ulog']:.2f}x pyulog's; against pyulog's the per-sample path alone is beyond the 1.5x "
+                 "goal (it would need the aircraft itself vectorised)")
     lines.append(f"- machine: {platform.processor() or platform.machine()}, Python {platform.python_version()}, "
                  f"best of {a.repeat}")
     print("\n".join(lines))
