@@ -107,7 +107,7 @@ def main() -> None:
                 f"  - replay, full profile (health + airspeed): {t_full:.2f} s, {dur / t_full:.0f}x real time, "
                 f"{t_full / t_base:.2f}x the parse; alarms: "
                 f"{sum(1 for e in res_full.events if e['state'] == 'raised' and e['severity'] != 'info')}",
-                f"  - (health-only replay − bare parse) / samples: {per_sample:.1f} µs per sample "
+                f"  - (health-only replay − bare parse) / samples: {per_sample:.1f} µs "
                 f"({res.report['messages']} samples after thinning): the aircraft's per-sample path "
                 "(range check, store, rate, pipeline steps), the same as a tlog's",
             ]
