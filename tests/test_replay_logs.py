@@ -42,6 +42,17 @@ def test_regenerated_bit_for_bit(tmp_path, name):
     assert truth.read_text() == truth_path(LOGS / f"{name}.tlog").read_text()
 
 
+@pytest.mark.parametrize("file", ["vireo_left_stuck_turn.bin", "vireo_left_stuck_turn.ulg"])
+def test_onboard_logs_are_their_tlog_rewritten_bit_for_bit(tmp_path, file):
+    """``simulate NAME --out NAME.bin`` writes the scenario's tlog bytes as an onboard log; the kept
+    tlog is bit for bit the simulator's, so rewriting it must give the kept onboard log."""
+    from groundfdi.sim.onboard_logs import tlog_to_onboard
+
+    kind = {".bin": "dataflash", ".ulg": "ulog"}[Path(file).suffix]
+    out = tlog_to_onboard(LOGS / file.replace(Path(file).suffix, ".tlog"), tmp_path / file, kind, 3, "IAS")
+    assert out.read_bytes() == (LOGS / file).read_bytes()
+
+
 @pytest.mark.parametrize("name", ["banshee_nominal", "banshee_step", "banshee_gradual_clog", "airdata_table2",
                                   "vireo_left_stuck_turn"])
 def test_replay_log_passes_check(name):

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 import struct
+from collections import deque
 from pathlib import Path
 from typing import Any
 
@@ -168,12 +169,15 @@ _ULOG_TOPICS: list[tuple[str, list[tuple[str, str]]]] = [
 ]
 
 
-def _quat(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
-    """(w, x, y, z) of the ZYX Euler angles (PX4's vehicle_attitude.q, body -> NED)."""
+def _quats(msgs: list[Any]) -> deque[tuple[float, float, float, float]]:
+    """(w, x, y, z) of every ATTITUDE's ZYX Euler angles (PX4's vehicle_attitude.q, body -> NED), in order."""
     from scipy.spatial.transform import Rotation
 
-    x, y, z, w = Rotation.from_euler("ZYX", [yaw, pitch, roll]).as_quat()
-    return float(w), float(x), float(y), float(z)
+    att = [(m.yaw, m.pitch, m.roll) for m in msgs if m.get_type() == "ATTITUDE"]
+    if not att:
+        return deque()
+    q = Rotation.from_euler("ZYX", att).as_quat()  # x, y, z, w
+    return deque((float(w), float(x), float(y), float(z)) for x, y, z, w in q.tolist())
 
 
 class _Converter:
@@ -190,6 +194,7 @@ class _Converter:
         self.thr = 0.0
         self.roll_cmd = NAN
         self.unix = 0.0  # the record time of the message being converted (GPS week and ms)
+        self.quats: deque[tuple[float, float, float, float]] = deque()  # the ATTITUDEs', in order (ULog)
         if kind == "dataflash":
             self.df = DataFlashWriter()
             for unit_id, label in _DF_UNITS.items():
@@ -272,7 +277,7 @@ class _Converter:
     def _ul(self, t: str, m: Any, us: float) -> None:
         w = self.ul.write
         if t == "ATTITUDE":
-            w("vehicle_attitude", us, *_quat(m.roll, m.pitch, m.yaw))
+            w("vehicle_attitude", us, *self.quats.popleft())
             w("vehicle_angular_velocity", us, m.rollspeed, m.pitchspeed, m.yawspeed)
         elif t == "VFR_HUD":
             w("airspeed", us, *self.airspeed(m.airspeed), self.temp_c, 1.0)
@@ -317,6 +322,8 @@ def tlog_to_onboard(tlog: str | Path, out: str | Path, kind: str, sysid: int = 1
     first_t = msgs[0][0] if msgs else 0.0
     first_timed = next(((t, bt) for t, m in msgs if (bt := boot_time(m)) is not None), (first_t, 0.0))
     conv = _Converter(kind, first_timed[1] - (first_timed[0] - first_t), airspeed_kind, sysid, params, banner)
+    if kind == "ulog":
+        conv.quats = _quats([m for t, m in msgs if t >= first_timed[0]])
     for t, m in msgs:
         conv.add(m, t)
     out = Path(out)
