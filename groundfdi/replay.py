@@ -56,7 +56,8 @@ def replay(
     progress: Callable[[int], None] | None = None,
     messages: Iterable[tuple[float, Any]] | None = None,
 ) -> ReplayResult:
-    """Replay ``log_path`` (a .tlog or any pymavlink connection string)."""
+    """Replay ``log_path``: a .tlog, an onboard log (DataFlash .bin, ULog .ulg: chosen by content,
+    ``telemetry.onboard``) or any pymavlink connection string."""
     cfg = config if isinstance(config, MonitorConfig) else load_monitor_config(config)
     router = Router(cfg, airframe=airframe, record_series=record_series)
     if airframe is not None:
