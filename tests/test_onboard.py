@@ -286,3 +286,30 @@ def test_logged_airspeed_and_servo_parameters_are_reported(short_flights, tmp_pa
     ob = replay(p).report["onboard"]
     assert ob["params_logged"]["ARSPD_RATIO"] == pytest.approx(1.87, rel=1e-6)
     assert ob["params_logged"]["SERVO3_TRIM"] == 1100 and "ARSPD_RATIO" not in ob["params_used"]
+
+
+def test_newer_px4_fields_are_read(tmp_path):
+    """PX4 v1.14 names: sensor_gps-style latitude_deg / altitude_msl_m, rpm_estimate, and the roll
+    command only as the setpoint quaternion q_d."""
+    from scipy.spatial.transform import Rotation
+
+    from groundfdi.sim.onboard_logs import ULogWriter
+
+    w = ULogWriter(1_000_000)
+    w.add_topic("vehicle_gps_position", [("double", "latitude_deg"), ("double", "longitude_deg"),
+                                         ("double", "altitude_msl_m"), ("float", "vel_m_s"), ("float", "cog_rad"),
+                                         ("uint8_t", "fix_type")])
+    w.add_topic("rpm", [("float", "rpm_estimate")])
+    w.add_topic("vehicle_attitude_setpoint", [("float[4]", "q_d")])
+    x, y, z, qw = Rotation.from_euler("ZYX", [0.3, 0.05, 0.4]).as_quat()
+    for i in range(20):
+        us = 1e6 + i * 1e5
+        w.write("vehicle_gps_position", us, 47.1, 8.2, 512.5, 21.0, 1.5, 3)
+        w.write("rpm", us, 6000.0)
+        w.write("vehicle_attitude_setpoint", us, qw, x, y, z)
+    p = tmp_path / "v114.ulg"
+    p.write_bytes(w.getvalue())
+    got = by_signal(open_onboard(p, "ulog", lambda _log: (TelemetryMap(), WHOLE)).samples)
+    assert got["lat"][0][1] == pytest.approx(47.1) and got["lon"][0][1] == pytest.approx(8.2)
+    assert got["alt"][0][1] == pytest.approx(512.5) and got["engine_speed"][0][1] == pytest.approx(100.0)
+    assert got["roll_cmd"][0][1] == pytest.approx(0.4, abs=1e-6) and len(got["roll_cmd"]) == 20

@@ -143,20 +143,31 @@ def _topic_streams(ul: Any, tm: TelemetryMap, params: dict[str, float], log: Onb
     return out
 
 
+def _euler(data: dict[str, np.ndarray], q: str) -> np.ndarray | None:
+    """(yaw, pitch, roll) rows of quaternion field ``q`` (PX4: Hamilton w, x, y, z, body -> NED);
+    a quaternion far from unit length (not yet estimated: zeros) gives NaN."""
+    from scipy.spatial.transform import Rotation
+
+    if not all(f"{q}[{i}]" in data for i in range(4)):
+        return None
+    w, x, y, z = (data[f"{q}[{i}]"].astype(float) for i in range(4))
+    ok = (w * w + x * x + y * y + z * z) > 0.5
+    xyzw = np.column_stack([x, y, z, w])
+    xyzw[~ok] = (0.0, 0.0, 0.0, 1.0)
+    ypr = Rotation.from_quat(xyzw).as_euler("ZYX")
+    ypr[~ok] = np.nan
+    return ypr
+
+
 def _computed(name: str, data: dict[str, np.ndarray], tm: TelemetryMap, params: dict[str, float],
               cols: dict[str, np.ndarray], fields: dict[str, str], log: OnboardLog) -> None:
-    if name == "vehicle_attitude" and all(f"q[{i}]" in data for i in range(4)):
-        from scipy.spatial.transform import Rotation
-
-        w, x, y, z = (data[f"q[{i}]"].astype(float) for i in range(4))
-        ok = (w * w + x * x + y * y + z * z) > 0.5
-        q = np.column_stack([x, y, z, w])
-        q[~ok] = (0.0, 0.0, 0.0, 1.0)
-        ypr = Rotation.from_quat(q).as_euler("ZYX")
-        ypr[~ok] = np.nan
+    if name == "vehicle_attitude" and (ypr := _euler(data, "q")) is not None:
         cols["roll"], cols["pitch"], cols["yaw"] = ypr[:, 2], ypr[:, 1], ypr[:, 0]
         for s in ("roll", "pitch", "yaw"):
             fields[s] = "vehicle_attitude.q"
+    elif name == "vehicle_attitude_setpoint" and "roll_cmd" not in cols and (ypr := _euler(data, "q_d")) is not None:
+        cols["roll_cmd"] = ypr[:, 2]  # (PX4 v1.14 dropped roll_body)
+        fields["roll_cmd"] = "vehicle_attitude_setpoint.q_d"
     elif name in ("wind", "wind_estimate") and "windspeed_north" in data:
         wn, we = data["windspeed_north"].astype(float), data["windspeed_east"].astype(float)
         cols["wind_speed"] = np.hypot(wn, we)
