@@ -98,7 +98,7 @@ def main() -> None:
             t_full, res_full = best_of(a.repeat, lambda log=log: replay(log, airframe="banshee"))
             dur = res.report["duration_s"]
             ratios[kind] = t_health / t_base
-            per_sample = (t_health - t_base) / max(1, res.report["messages"]) * 1e6
+            per_sample = t_health / max(1, res.report["messages"]) * 1e6
             lines += [
                 f"- {kind} ({suf}): {dur / 60:.0f} min, {n} records, {log.stat().st_size / 1e6:.1f} MB; "
                 f"bare parse ({what}) {t_base:.2f} s",
@@ -107,9 +107,9 @@ def main() -> None:
                 f"  - replay, full profile (health + airspeed): {t_full:.2f} s, {dur / t_full:.0f}x real time, "
                 f"{t_full / t_base:.2f}x the parse; alarms: "
                 f"{sum(1 for e in res_full.events if e['state'] == 'raised' and e['severity'] != 'info')}",
-                f"  - (health-only replay − bare parse) / samples: {per_sample:.1f} µs "
-                f"({res.report['messages']} samples after thinning): the aircraft's per-sample path "
-                "(range check, store, rate, pipeline steps), the same as a tlog's",
+                f"  - health-only replay, all of it (reading included) / samples: {per_sample:.1f} µs "
+                f"({res.report['messages']} samples after thinning); most of it is the aircraft's per-sample "
+                "path (range check, store, rate, pipeline steps), the same as a tlog's",
             ]
     lines.append(f"- pyulog parses each topic into numpy arrays at once, DFReader builds one Python object per "
                  f"record: health-only replay is {ratios['dataflash']:.2f}x DFReader's parse and "
