@@ -156,6 +156,21 @@ def test_servo_parameters_fill_a_map_the_profile_leaves_open(short_flights, tmp_
     for sig in ("elevon_left", "elevon_right"):
         assert np.allclose(np.array(got[sig])[:, 1], np.array(ref[sig])[:, 1], atol=1e-9), sig
     assert set(log.params_used) == {"SERVO1_FUNCTION", "SERVO1_TRIM", "SERVO2_FUNCTION", "SERVO2_REVERSED"}
+    # a throttle channel's range: 0..100 % over SERVOn_MIN..MAX (a log without CTUN, whose ThO comes first)
+    tl2 = tmp_path / "rcou_only.bin"
+    from groundfdi.sim.onboard_logs import DataFlashWriter
+
+    w = DataFlashWriter()
+    w.add_format("PARM", "QNf", "TimeUS,Name,Value")
+    w.add_format("RCOU", "QHHHH", "TimeUS,C1,C2,C3,C4")
+    for name, v in (("SERVO3_FUNCTION", 70), ("SERVO3_MIN", 1100), ("SERVO3_MAX", 1900)):
+        w.write("PARM", 1e6, name, v)
+    for i in range(10):
+        w.write("RCOU", 1e6 + i * 1e4, 1500, 1500, 1100 + 80 * i, 0)
+    tl2.write_bytes(bytes(w.out))
+    log = open_onboard(tl2, "dataflash", lambda _log: (TelemetryMap(), WHOLE))
+    thr = [v for _t, v in by_signal(log.samples)["throttle"]]
+    assert thr == pytest.approx([0.1 * i for i in range(10)]) and "SERVO3_MAX" in log.params_used
     # the profile's own map wins over the log's parameters
     log = open_onboard(p, "dataflash", lambda _log: (prof.telemetry, {}))
     list(log.samples)

@@ -8,7 +8,8 @@ core ``C`` = 0; RPM instance = the profile's ``engine_esc_index``); ASP2 (a seco
 logs) feeds the airspeed only while ARSP is silent, GPS altitude only while POS is (``ORDER``). A
 quiet NaN (ArduPilot's "no value") is skipped. RCOU channels go through the profile's PWM maps;
 where the profile gives none, ``SERVOn_FUNCTION`` (77 left elevon, 78 right), ``SERVOn_TRIM`` and
-``SERVOn_REVERSED`` from the log's parameters make one (reported in ``params_used``).
+``SERVOn_REVERSED`` from the log's parameters make one, and for the throttle (70; after CTUN.ThO)
+``SERVOn_MIN`` .. ``SERVOn_MAX`` as 0 .. 100 % (reported in ``params_used``).
 
 DFReader reads the formats (FMT, FMTU), indexes every type's records (its fast indexer skips
 bytes that are not a record), finds the parameters, banner and vehicle type (PARM, MSG, VER); the
@@ -62,7 +63,7 @@ TABLE: dict[str, tuple[Row, ...]] = {
     # XKF2.VWN/VWE (wind velocity, towards) -> wind_speed, wind_dir_to; RCOU.Cn -> the PWM maps
 }
 #: signals with more than one message, in order of preference
-ORDER = {"airspeed": ["ARSP", "ASP2"], "alt": ["POS", "GPS"]}
+ORDER = {"airspeed": ["ARSP", "ASP2"], "alt": ["POS", "GPS"], "throttle": ["CTUN", "RCOU"]}
 #: newer RPM logs: one record per sensor, ``I`` and ``RPM`` (rev/min)
 RPM_NEW = ("engine_speed", "RPM", 1 / 60, 0.0)
 #: SERVOn_FUNCTION values (ArduPilot SRV_Channel::Aux_servo_function_t)
@@ -297,7 +298,15 @@ def _servo_maps(tm: TelemetryMap, params: dict[str, float], log: OnboardLog) -> 
             out.append((sig, sm))
             continue
         ch = next((n for n in range(1, 17) if params.get(f"SERVO{n}_FUNCTION") == func), None)
-        if ch is None or sig == "throttle":  # (a throttle's PWM -> % needs the idle and full PWM: not guessed)
+        if ch is None:
+            continue
+        if sig == "throttle":  # ArduPilot maps 0..100 % throttle onto SERVOn_MIN..SERVOn_MAX
+            lo, hi = params.get(f"SERVO{ch}_MIN"), params.get(f"SERVO{ch}_MAX")
+            if lo is not None and hi is not None and hi > lo:
+                out.append((sig, ServoMap(channel=ch, trim_us=lo, us_per_deg=(hi - lo) / 100.0)))
+                log.params_used[f"SERVO{ch}_MIN"] = log.params_used[f"SERVO{ch}_MAX"] = \
+                    f"throttle on RCOU.C{ch}: {lo:g}..{hi:g} us = 0..100 %"
+                log.params_used[f"SERVO{ch}_FUNCTION"] = f"throttle on RCOU.C{ch}"
             continue
         trim = params.get(f"SERVO{ch}_TRIM")
         rev = bool(params.get(f"SERVO{ch}_REVERSED", 0))
