@@ -37,7 +37,9 @@ def cmd_replay(a: argparse.Namespace) -> int:
     if show:
         from rich.progress import BarColumn, Progress, TimeRemainingColumn
 
-        est = max(1, size // 45)  # ~45 bytes a record
+        from .telemetry.onboard import sniff
+
+        est = max(1, size // (24 if sniff(a.log) else 45))  # ~45 bytes a tlog record, ~24 an onboard sample
         with Progress("[progress.description]{task.description}", BarColumn(), TimeRemainingColumn(),
                       console=con, transient=True) as prog:
             task = prog.add_task(Path(a.log).name, total=est)
@@ -57,12 +59,18 @@ def cmd_replay(a: argparse.Namespace) -> int:
 
         plot_replay(res, a.plot)
     rs = rep["read_stats"]
-    bad = rs["bad_crc"] + rs["unknown_msgid"] + rs["truncated_tail"]
+    bad = sum(rs.get(k, 0) for k in ("bad_crc", "unknown_msgid", "truncated_tail", "bad_records", "unreadable_tail"))
+    ob = rep.get("onboard")
+    if ob and not a.quiet:
+        con.print(f"{ob['format']} log ({ob['autopilot']}{': ' + ob['vehicle'] if ob['vehicle'] else ''}); "
+                  f"{len(ob['signals'])} signals from {len({v.split('.')[0] for v in ob['signals'].values()})} "
+                  "messages (the report's onboard.signals)", highlight=False)
     n_alarms = sum(1 for e in res.events if e["state"] == "raised" and e["severity"] != "info")
     con.print(
         f"{rep['messages']} messages, {rep['duration_s']:.0f} s of flight in {rep['wall_s']:.2f} s "
         f"({rep['realtime_factor']:.0f}x real time); {len(rep['aircraft'])} aircraft, {n_alarms} alarms"
-        + (f"; skipped {bad} bad records, {rs['skipped_bytes']} bytes" if bad or rs["skipped_bytes"] else ""),
+        + (f"; skipped {bad} bad records, {rs.get('skipped_bytes', 0)} bytes" if bad or rs.get("skipped_bytes")
+           else ""),
         highlight=False,
     )
     return 0
@@ -109,8 +117,9 @@ def cmd_simulate(a: argparse.Namespace) -> int:
         if manifest.is_file():
             names = [ln.split("#")[0].strip() for ln in manifest.read_text().splitlines()]
             names = [n for n in names if n]
-        for name in names:
-            log, truth = simulate(name, out_dir / f"{name}.tlog", a.seed)
+        for name in names:  # NAME: its .tlog; NAME.bin / NAME.ulg: the same flight as an onboard log
+            stem, dot, _ = name.partition(".")
+            log, truth = simulate(stem, out_dir / (name if dot else f"{name}.tlog"), a.seed)
             con.print(f"{log} ({log.stat().st_size / 1e6:.2f} MB), {truth.name}", highlight=False)
         return 0
     if not a.out:
@@ -189,7 +198,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("simulate", help="write a simulated flight (.tlog + truth)")
     s.add_argument("scenario", nargs="?")
-    s.add_argument("--out", help="output .tlog path")
+    s.add_argument("--out", help="output path: NAME.tlog, or NAME.bin (DataFlash) / NAME.ulg (ULog) for the same "
+                   "flight as an onboard log")
     s.add_argument("--seed", type=int)
     s.add_argument("--autopilot", choices=["ardupilot", "px4"],
                    help="give the log that autopilot's style: its message set and default radio rates, "

@@ -16,9 +16,15 @@ def manifest() -> list[str]:
 
 
 def test_manifest_matches_the_folder_and_sizes():
-    names = manifest()
+    names = [n for n in manifest() if "." not in n]
     on_disk = sorted(p.name.removesuffix(".tlog") for p in LOGS.glob("*.tlog"))
     assert sorted(names) == on_disk
+    onboard = [n for n in manifest() if "." in n]
+    assert sorted(onboard) == sorted(p.name for p in LOGS.iterdir() if p.suffix in (".bin", ".ulg"))
+    for n in onboard:
+        assert (LOGS / n).stat().st_size <= 1_000_000, n
+        assert truth_path(LOGS / n).is_file(), n
+    assert sum((LOGS / n).stat().st_size for n in onboard) <= 6_000_000
     total = 0
     for n in names:
         size = (LOGS / f"{n}.tlog").stat().st_size
@@ -34,6 +40,17 @@ def test_regenerated_bit_for_bit(tmp_path, name):
     log, truth = simulate(name, tmp_path / f"{name}.tlog")
     assert log.read_bytes() == (LOGS / f"{name}.tlog").read_bytes()
     assert truth.read_text() == truth_path(LOGS / f"{name}.tlog").read_text()
+
+
+@pytest.mark.parametrize("file", ["vireo_left_stuck_turn.bin", "vireo_left_stuck_turn.ulg"])
+def test_onboard_logs_are_their_tlog_rewritten_bit_for_bit(tmp_path, file):
+    """``simulate NAME --out NAME.bin`` writes the scenario's tlog bytes as an onboard log; the kept
+    tlog is bit for bit the simulator's, so rewriting it must give the kept onboard log."""
+    from groundfdi.sim.onboard_logs import tlog_to_onboard
+
+    kind = {".bin": "dataflash", ".ulg": "ulog"}[Path(file).suffix]
+    out = tlog_to_onboard(LOGS / file.replace(Path(file).suffix, ".tlog"), tmp_path / file, kind, 3, "IAS")
+    assert out.read_bytes() == (LOGS / file).read_bytes()
 
 
 @pytest.mark.parametrize("name", ["banshee_nominal", "banshee_step", "banshee_gradual_clog", "airdata_table2",

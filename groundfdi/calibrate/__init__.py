@@ -15,7 +15,7 @@ calibrate`` on Dask workers: the same two functions either way.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -67,7 +67,6 @@ def log_hours(log: Path) -> float:
     from ..check import load_truth
     from ..errors import NoRecordsError
     from ..sim import truth_path
-    from ..telemetry.tlog import ReadStats, read_tlog
 
     truth = truth_path(log)
     if truth.is_file():
@@ -77,7 +76,7 @@ def log_hours(log: Path) -> float:
             raise ValueError(f"{log}: its truth file {truth.name} lists {len(faults)} fault(s) ({names}); "
                              "calibrate takes fault-free logs only")
     first = last = None
-    for t, _m in read_tlog(log, ReadStats()):
+    for t in _times(log):
         first = t if first is None else first
         last = t
     if first is None or last is None:
@@ -97,3 +96,18 @@ def check_logs(logs: list[Path], pfa_per_hour: float, mapper: Mapper = serial_ma
         lines.append(f"warning: {hours:.2f} h of logs is below the {MIN_HOURS:g} h minimum: the thresholds are "
                      "only as good as the hours behind them; add fault-free flights")
     return hours, lines
+
+
+def _times(log: Path) -> Iterator[float]:
+    """Record times of a tlog, or sample times of an onboard log (.bin, .ulg)."""
+    from ..telemetry.mapping import TelemetryMap
+    from ..telemetry.onboard import open_onboard, sniff
+    from ..telemetry.tlog import ReadStats, read_tlog
+
+    kind = sniff(log)
+    if kind is None:
+        for t, _m in read_tlog(log, ReadStats()):
+            yield t
+        return
+    for t, _src, _u in open_onboard(log, kind, lambda _log: (TelemetryMap(), {})).samples:
+        yield t
