@@ -17,6 +17,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from groundfdi.atmosphere import airspeed_from_dp, isa_density
 from groundfdi.profile import ServoMap, TelemetryMap
+from groundfdi.telemetry.clock import UNTIMED_SLACK_S
 from groundfdi.telemetry.decode import FALLBACK_S, Decoder
 from groundfdi.telemetry.encode import MavEmitter, servo_pwm
 
@@ -233,9 +234,13 @@ def test_untimed_messages_share_the_boot_clock(wire: Wire) -> None:
     t, _, _ = updates(dec, wire.vfr_hud(30.0, 30.0, 0.0, 0.5, 100.0, 0.0), RECV0 + 1.2)
     assert t == pytest.approx(1000.2)
     # a latency spike on one timed message barely moves the offset ...
+    off = dec.clock.offset
     updates(dec, wire.attitude(1000.3, 0, 0, 0, 0, 0, 0), RECV0 + 1.8)
+    assert dec.clock.offset == pytest.approx(off, abs=0.01)
+    # ... (an untimed one right behind it is not stamped later than the next timed sample is due:
+    # 1000.3 + the 0.3 s gap + 10 ms, not 1000.9: it may have been held up with it)
     t, _, _ = updates(dec, wire.vfr_hud(30.0, 30.0, 0.0, 0.5, 100.0, 0.0), RECV0 + 1.9)
-    assert t == pytest.approx(1000.9, abs=0.01)
+    assert t == pytest.approx(1000.3 + 0.3 + UNTIMED_SLACK_S)
     # ... and a lower latency is followed at once
     updates(dec, wire.attitude(1001.0, 0, 0, 0, 0, 0, 0), RECV0 + 1.9)
     t, _, _ = updates(dec, wire.vfr_hud(30.0, 30.0, 0.0, 0.5, 100.0, 0.0), RECV0 + 2.0)
