@@ -52,6 +52,14 @@ Choices that the paper leaves open, and why:
   subtracted from the state: the part of a slowly growing fault that the UKF update absorbed
   before the detection, which the RTS-UKF would otherwise never give back (by (60) it does not
   use sensor i again) and which would bias f_hat for the rest of the fault.
+- ``hold_z`` (our addition, 0 = the paper): while sensor i is flagged its measurement no longer
+  corrects the state, so gamma_i keeps the fault; but the state drifts from the truth (air-mass
+  motion the model does not see, IMU errors) and C_ii can fall below T_i with the fault still
+  there. Then the UKF update (47)-(49) would absorb the fault into the state and it would be
+  reported gone. A flag therefore stays set while the fault estimate is significant against its
+  covariance: ``|mean of f_hat_i over the last N steps| > hold_z sqrt(P^f_ii)`` (the per-sample
+  deviation, not divided by N: successive f_hat share the state error). A removed fault takes
+  f_hat back to zero and releases the flag.
 """
 
 from __future__ import annotations
@@ -104,6 +112,10 @@ class AtsConfig:
     #: at a new detection of sensor i, undo the state corrections its innovations made in the
     #: last ``rewind_s`` seconds (the fault leaking in before it was detected); 0 = off (paper)
     rewind_s: float = 0.0
+    #: a flag stays set while the window mean of f_hat exceeds ``hold_z`` times its per-sample
+    #: standard deviation sqrt(P^f_ii) (a standing fault estimated, C_ii can still fall below T);
+    #: 0 = the paper (F_A,i = C_ii > T_i alone)
+    hold_z: float = 0.0
 
 
 @dataclass
@@ -163,6 +175,7 @@ class AtsUkf:
         self._buf = np.zeros((n, P_FAULTS))
         self._cnt = [0] * P_FAULTS  # innovations pushed, per sensor
         self.C = np.zeros(P_FAULTS)
+        self._fbuf = np.zeros((n, P_FAULTS))  # f_hat of the last N steps (0 where not estimated)
         self._C_prev = np.full(P_FAULTS, np.nan)
         self.dC = np.full(P_FAULTS, np.nan)
         self.k = 0
@@ -273,6 +286,8 @@ class AtsUkf:
                 self.mode = MODE_UKF  # from the next step on
         elif cfg.variant == "ats":
             hit = self.C > self.T
+            if cfg.hold_z > 0:
+                hit |= self.flags & (np.abs(self._fbuf.mean(axis=0)) > cfg.hold_z * self.f_std)
             self.flags = hit if obs is None else np.where(air, hit, self.flags)
             self.mode = MODE_RTS if self.flags.any() else MODE_UKF
         Si = np.linalg.inv(S)
@@ -304,6 +319,7 @@ class AtsUkf:
         x[5] = math.remainder(x[5], TWO_PI)
         self.x = x
         self.f_hat, self.f_std, self.gamma = f_hat, f_std, gamma
+        self._fbuf[self.k % cfg.window] = f_hat
         flags = self.flags if self.mode != MODE_INIT else np.zeros(P_FAULTS, dtype=bool)
         f_bar = np.where(flags, f_hat, 0.0)  # (67)
         if obs is not None:

@@ -99,6 +99,10 @@ class AirdataParams:
     rewind_s: float = param(5.0, doc="at a new detection, undo the state corrections the sensor's "
                             "innovations made in the last rewind_s (the fault leaking in before it "
                             "was detected); 0 = the paper", units="s", lo=0.0)
+    hold_z: float = param(3.0, doc="a flagged sensor stays flagged while the window mean of its fault "
+                          "estimate f_hat exceeds hold_z times its standard deviation sqrt(P^f) (a "
+                          "standing fault is not reported cleared); 0 = the paper (C_ii > T_i alone)",
+                          lo=0.0)
     measurement_model: str = param("simple", doc="simple = (19)-(24); vane = real-life boom model "
                                    "(68)-(70)", choices=("simple", "vane"))
     c_alpha0: float = param(0.0, doc="alpha vane offset C_alpha0 (69)", units="rad")
@@ -155,7 +159,7 @@ class AirdataParams:
         return AtsConfig(window=self.window, eta=(self.eta[0], self.eta[1], self.eta[2]),
                          threshold=(self.threshold[0], self.threshold[1], self.threshold[2]),
                          variant=self.variant, fault_columns=self.fault_columns,
-                         rewind_s=self.rewind_s)
+                         rewind_s=self.rewind_s, hold_z=self.hold_z)
 
     def vane(self) -> VaneModel | None:
         if self.measurement_model != "vane":
