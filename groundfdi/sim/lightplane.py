@@ -34,6 +34,7 @@ from . import EmitterFactory, TruthFault, scenario, truth_path, write_truth
 from .banshee import turbulence_intensity
 from .lightplane_airframes import AIRFRAMES, LightAirframe
 from .lightplane_telemetry import STREAM_FIELDS, emit, sensor_streams
+from .lightplane_vanes import AIRFRAME_VANES, VANE_KINDS, fault_offset, quantise, vane_angles
 
 TWO_PI = 2.0 * math.pi
 SIM_HZ = 50
@@ -43,13 +44,16 @@ _P_EXP = G0 / (R_AIR * _LAPSE)
 PITOT_KINDS = ("step", "ramp", "clog", "lag", "frozen", "leak", "bias_from_takeoff")
 PROPULSION_KINDS = ("thrust_loss", "power_drop")
 GPS_KINDS = ("gps_velocity_offset", "gps_position_jump")
-KINDS = PITOT_KINDS + PROPULSION_KINDS + GPS_KINDS
+KINDS = PITOT_KINDS + PROPULSION_KINDS + GPS_KINDS + VANE_KINDS
+_VANE_SENSOR = {"aoa": ("aoa_sensor", "aoa", "rad"), "ssa": ("sideslip_sensor", "ssa", "rad"),
+                "airspeed": ("airspeed_sensor", "airspeed", "m/s")}
 
 
 @dataclass(frozen=True)
 class Fault:
     """One injected fault (``magnitude`` in m/s for additive pitot kinds and GPS velocity,
-    a fraction for clog / leak cap / propulsion, metres for a GPS position jump)."""
+    a fraction for clog / leak cap / propulsion, metres for a GPS position jump, rad for the
+    vanes' kinds (``lightplane_vanes``: ``tau`` is an oscillation's period))."""
 
     kind: str
     t_start: float
@@ -59,6 +63,13 @@ class Fault:
     t_end: float | None = None
 
     def truth(self, sysid: int) -> TruthFault:
+        if self.kind in VANE_KINDS:
+            sensor, kind = self.kind.split("_")
+            fault, sensor, units = _VANE_SENSOR[sensor]
+            kind = {"osc": "oscillatory"}.get(kind, kind)
+            params = {"rate": self.rate} if self.rate else {"period_s": self.tau} if self.tau else {}
+            return TruthFault(sysid, "airdata", fault, kind, self.t_start, self.t_end, self.magnitude,
+                              units, sensor=sensor, params=params)
         if self.kind in PITOT_KINDS:
             fault, sensor = "airspeed_sensor", "airspeed"
         elif self.kind in PROPULSION_KINDS:
@@ -100,6 +111,8 @@ class Flight:
     telemetry_hz: int | None = None  #: None: the airframe's link rate
     sysid: int = 1
     boot_offset_s: float = 30.0
+    #: sideslip dynamics, side force and AoA / sideslip vanes with AOA_SSA telemetry (lightplane_vanes)
+    vanes: bool = False
 
 
 def seeded_flight(airframe: str, seed: int, duration_s: float = 900.0,
@@ -122,7 +135,7 @@ class PitotFaults:
     transducer lag and noise; ``frozen`` holds the reading and the noise stays on it)."""
 
     def __init__(self, faults: tuple[Fault, ...]) -> None:
-        self.faults = [f for f in faults if f.kind in PITOT_KINDS]
+        self.faults = [f for f in faults if f.kind in PITOT_KINDS + ("airspeed_osc",)]
         self.state: dict[int, float] = {}
 
     def apply(self, t: float, ias: float, dt: float) -> tuple[float, bool]:
@@ -133,7 +146,9 @@ class PitotFaults:
                 continue
             x = t - f.t_start
             kind = f.kind
-            if kind in ("step", "bias_from_takeoff"):
+            if kind == "airspeed_osc":
+                y += fault_offset(kind, f.magnitude, f.rate, f.tau, x)
+            elif kind in ("step", "bias_from_takeoff"):
                 y += f.magnitude
             elif kind == "ramp":
                 y += math.copysign(min(f.rate * x, abs(f.magnitude)), f.magnitude)
@@ -218,7 +233,7 @@ class FlightRecord:
 
 
 TRUTH_FIELDS = ("t", "tas", "cas", "ias_measured", "alpha", "bank", "gamma", "thrust", "drag",
-                "power", "n", "beta", "throttle", "flap", "alt", "rho", "on_ground")
+                "power", "n", "beta", "throttle", "flap", "alt", "rho", "on_ground", "sideslip")
 
 
 def _isa(h: float, dev_k: float) -> tuple[float, float, float]:
@@ -251,6 +266,12 @@ def run(fl: Flight) -> FlightRecord:
     pitot_e = rng_pitot.standard_normal(nsteps + 1).tolist()
     gu = gv = gw = 0.0
     pitot = PitotFaults(fl.faults)
+    vs = AIRFRAME_VANES[fl.airframe]
+    rng_vane = np.random.default_rng(np.random.SeedSequence([fl.seed, 7_001]))
+    vane_faults = [f for f in fl.faults if f.kind in VANE_KINDS and not f.kind.startswith("airspeed")]
+    psi_b = beta_aero = mu_prev = 0.0  # yaw offset of the body from the mean air path, sideslip
+    aoa_v = ssa_v = 0.0  # vane states (first-order response)
+    k_vane = 1.0 - math.exp(-1.0 / (SIM_HZ * vs.tau_vane))
     thrust_faults = [f for f in fl.faults if f.kind == "thrust_loss"]
     power_faults = [f for f in fl.faults if f.kind == "power_drop"]
 
@@ -326,12 +347,19 @@ def run(fl: Flight) -> FlightRecord:
         xb = tuple(ca * a - sa * b for a, b in zip(xw, zw, strict=True))
         zb = tuple(sa * a + ca * b for a, b in zip(xw, zw, strict=True))
         yb = yw
+        if fl.vanes and not on_ground:  # body yawed by psi_b (nose right) about z_b
+            cp, sp = math.cos(psi_b), math.sin(psi_b)
+            xb, yb = (tuple(cp * a + sp * b for a, b in zip(xb, yw, strict=True)),
+                      tuple(-sp * a + cp * b for a, b in zip(xb, yw, strict=True)))
         # true air velocity with the gust (gust components along mean wind axes N, E, D)
         van, vae, vad = man - gu, mae - gv, mad - gw
         tas = max(math.sqrt(van * van + vae * vae + vad * vad), 0.1)
         u_b = van * xb[0] + vae * xb[1] + vad * xb[2]
         w_b = van * zb[0] + vae * zb[1] + vad * zb[2]
         alpha_aero = math.atan2(w_b, max(u_b, 0.1))
+        if fl.vanes:
+            v_b = van * yb[0] + vae * yb[1] + vad * yb[2]
+            beta_aero = math.asin(max(min(v_b / tas, 1.0), -1.0)) if not on_ground else 0.0
         qd = 0.5 * rho * tas * tas
         cl = af.lift_coefficient(alpha_aero, flap)
         cd = af.drag_coefficient(cl, flap)
@@ -358,6 +386,9 @@ def run(fl: Flight) -> FlightRecord:
         fx = (thrust * xb[0] - drag * ex[0] + lift * lz[0]) / m
         fy = (thrust * xb[1] - drag * ex[1] + lift * lz[1]) / m
         fz = (thrust * xb[2] - drag * ex[2] + lift * lz[2]) / m
+        if fl.vanes and not on_ground:  # side force along y_b
+            side = qd * S * vs.c_y_beta * beta_aero / m
+            fx, fy, fz = fx + side * yb[0], fy + side * yb[1], fz + side * yb[2]
         if on_ground:
             up = -fz  # specific force up from aerodynamics and thrust
             normal = max(G0 - up, 0.0)
@@ -395,6 +426,21 @@ def run(fl: Flight) -> FlightRecord:
         pitot_ar = 0.97 * pitot_ar + 0.243 * 0.15 * pitot_e[k]
         ias_meas = max((reading if frozen else reading_lag) + 0.2 * pitot_e[k] * 0.7 + pitot_ar, 0.0)
         imu_f = [a + (b - a) * dt / 0.03 for a, b in zip(imu_f, f_b, strict=True)]
+        if fl.vanes:  # vanes: position error, alignment, response, faults, noise, resolution
+            a_loc, b_loc = vane_angles(vs, alpha_aero, beta_aero, *rates_pqr, tas)
+            aoa_v += (a_loc - aoa_v) * k_vane
+            ssa_v += (b_loc - ssa_v) * k_vane
+            aoa_m, ssa_m = aoa_v, ssa_v
+            for f in vane_faults:
+                if _active(f, t):
+                    off = fault_offset(f.kind, f.magnitude, f.rate, f.tau, t - f.t_start)
+                    if f.kind.startswith("aoa"):
+                        aoa_m += off
+                    else:
+                        ssa_m += off
+            e2 = rng_vane.standard_normal(2)
+            aoa_m = quantise(aoa_m + vs.sigma_vane * e2[0], vs.resolution)
+            ssa_m = quantise(ssa_m + vs.sigma_vane * e2[1], vs.resolution)
         n_tach += (n - n_tach) * dt / 0.1
 
         # --- autopilot: TECS on the measured airspeed; course guidance through the bank
@@ -456,7 +502,9 @@ def run(fl: Flight) -> FlightRecord:
             rec["attitude"].append((t, phi, theta, psi) + rates_pqr)
             rec["highres_imu"].append((t, *imu_f) + rates_pqr + (p_st,))
             truth.append((t, tas, cas, ias_meas, alpha_aero, mu, gam_a, thrust, drag, p_eng, n, beta, thr,
-                          flap, h, rho, float(on_ground)))
+                          flap, h, rho, float(on_ground), beta_aero))
+            if fl.vanes:
+                rec["aoa_ssa"].append((t, aoa_m, ssa_m))
         gps_hist.append((pn, pe, h, vn, ve, vd))
         if len(gps_hist) > gps_lag + 1:
             gps_hist.pop(0)
@@ -474,7 +522,9 @@ def run(fl: Flight) -> FlightRecord:
         if prop.constant_speed:  # governor: PI on the shaft-speed error, pitch-change rate limited
             beta = min(max(beta + min(max(4.0 * (n - n_set), -10.0), 10.0) * dt, prop.beta_min),
                        prop.beta_max)
-        mu += (mu_cmd - mu) * dt / 0.9
+        mu_prev, mu = mu, mu + (mu_cmd - mu) * dt / 0.9
+        if fl.vanes and not on_ground:  # weathercock into the sideslip; adverse yaw of a roll entry
+            psi_b += dt * beta_aero / vs.tau_weathercock - vs.k_adverse * (mu - mu_prev)
         alpha += (alpha_cmd - alpha) * dt / 0.35
         if on_ground:
             v_along = max(v_along + acc[0] * math.cos(chi_rwy) * dt + acc[1] * math.sin(chi_rwy) * dt, 0.0)

@@ -24,6 +24,7 @@ STREAM_FIELDS = {
     "gps": ("t", "pn", "pe", "alt", "vn", "ve", "vd"),
     "rpm": ("t", "engine_speed"),
     "heartbeat": ("t",),
+    "aoa_ssa": ("t", "aoa", "ssa"),  # only with Flight.vanes (lightplane_vanes; noise added there)
 }
 
 
@@ -91,7 +92,7 @@ def sensor_streams(fl: Flight, rec: dict[str, list[tuple[float, ...]]],
 
 # ----------------------------------------------------------------------------- MAVLink
 _ORDER = (("heartbeat", 0.0), ("gps", 0.001), ("highres_imu", 0.004), ("attitude", 0.005),
-          ("rpm", 0.006), ("vfr_hud", 0.007))
+          ("aoa_ssa", 0.0055), ("rpm", 0.006), ("vfr_hud", 0.007))
 
 
 def emit(rec: FlightRecord, em: MavEmitter) -> None:
@@ -121,6 +122,8 @@ def emit(rec: FlightRecord, em: MavEmitter) -> None:
             em.highres_imu(tu, tb, d["ax"], d["ay"], d["az"], d["p"], d["q"], d["r"], d["press_abs"])
         elif name == "attitude":
             em.attitude(tu, tb, d["roll"], d["pitch"], d["yaw"], d["p"], d["q"], d["r"])
+        elif name == "aoa_ssa":
+            em.aoa_ssa(tu, tb, d["aoa"], d["ssa"])
         elif name == "rpm":
             em.rpm(tu, d["engine_speed"])
         else:
