@@ -7,6 +7,7 @@ import dataclasses
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from groundfdi.alarms import alarms_for
@@ -61,3 +62,34 @@ def test_removed_bias_is_cleared_after_it_goes(turbulent):
     assert [(e.sensor, e.state) for e in ev] == [("airspeed", "raised"), ("airspeed", "cleared")]
     # cleared after the bias went: the clear hysteresis (2 s) plus the estimate's window
     assert 45.0 + params.alarm.clear_s <= ev[1].t < 45.0 + params.alarm.clear_s + 2.0
+
+
+def test_no_diagnosis_on_the_ground_and_a_new_initial_update_once_flying():
+    """The take-off run (ground speed below the airframe's in-flight speed, 0.8 x stall_speed):
+    no filter, no verdicts, even with a broken airspeed reading; flying: the initial update,
+    then verdicts; back below it (landing): the filter is dropped."""
+    from groundfdi.pipeline import pipeline_class
+    from groundfdi.signals import SignalState
+
+    prof = load_profile("citation")
+    assert prof.airframe.in_flight_speed == pytest.approx(40.0)
+    P = pipeline_class("airdata")(prof.pipelines["airdata"], prof)
+    fl = sa.sample(sa.nominal_params(seed=23, duration_s=6.0))
+    sigs = fl.signals()
+    sig = SignalState()
+    out: list[list] = []
+    for k, tb in enumerate(fl.boot_s.tolist()):
+        t = fl.t[k]
+        sig.value["groundspeed"], sig.time["groundspeed"] = (20.0 if t < 2.0 or t > 5.0 else 85.0), tb
+        for n in ("ax", "ay", "az", "gyro_x", "gyro_y", "gyro_z"):
+            sig.value[n], sig.time[n] = float(sigs[n][k]), tb
+        out.append(P.step(tb, sig))
+        for n in ("airspeed", "aoa", "ssa", "roll", "pitch", "yaw"):
+            sig.value[n], sig.time[n] = float(sigs[n][k]) + (30.0 if n == "airspeed" and t < 2.0 else 0.0), tb
+        if k == int(1.9 / 0.01):
+            assert P.filter is None and P.series["mode"] == 0.0
+    t = fl.t
+    assert all(out[k] == [] for k in np.flatnonzero(t < 2.0))
+    flying = np.flatnonzero((t > 3.0) & (t < 5.0))
+    assert all(len(out[k]) == 3 and not any(v.active for v in out[k]) for k in flying)
+    assert P.filter is None and out[-1] == []

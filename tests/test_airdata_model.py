@@ -134,3 +134,20 @@ def test_vane_model_from_velocity_at_the_vane():
     assert y2[1] == pytest.approx(0.01 + 1.1 * a)
     assert y2[2] == pytest.approx(-0.02 + 1.05 * b)
     assert measure(x, np.zeros(6)) is x
+
+
+def test_wing_tip_vane_sees_the_roll_rate():
+    """A vane off the symmetry plane, r_v = (x_v, y_v, 0) (a wing-tip boom): the local flow
+    v + omega x r_v gives alpha + (p y_v - q x_v) / V to first order; y_alpha = -y_v."""
+    V, a, b = 45.0, 0.05, 0.0
+    p, q, r = 0.4, 0.02, 0.03
+    xv, yv = 0.6, 4.6
+    vel = V * np.array([np.cos(a) * np.cos(b), np.sin(b), np.sin(a) * np.cos(b)])
+    loc = vel + np.cross([p, q, r], [xv, yv, 0.0])
+    a_v = np.arctan2(loc[2], loc[0])
+    x = np.array([V, a, b, 0.0, 0.0, 0.0])
+    u = np.array([0, 0, 0, p, q, r], float)
+    y = measure(x, u, VaneModel(x_alpha=-xv, y_alpha=-yv))
+    assert y[1] == pytest.approx(a_v, abs=2e-4)
+    # 2.3 deg of roll-rate position error that the nose-boom model (y_alpha = 0) leaves in the innovation
+    assert abs(measure(x, u, VaneModel(x_alpha=-xv))[1] - a_v) > 0.03

@@ -19,6 +19,7 @@ ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
 from groundfdi.sim.lightplane_airframes import AIRFRAMES, LightAirframe  # noqa: E402
+from groundfdi.sim.lightplane_vanes import AIRFRAME_VANES  # noqa: E402
 
 OUT = Path(__file__).resolve().parent / "profiles"
 
@@ -54,10 +55,18 @@ sigma_gyro = 0.006
 sigma_airspeed = 0.25
 sigma_vane = 0.0026
 sigma_attitude = 0.0052
+# the air-data boom on the right wing tip, {bx:g} m ahead of, {by:g} m right of and {bz:g} m below the
+# c.g. (measured by the owner): the vane model (68)-(70) with the wing-tip term y_alpha, in the
+# paper's convention (the c.g. seen from the vane); up-wash, side-wash and alignment unknown (0)
+measurement_model = "vane"
+x_alpha = {xa:g}
+x_beta = {xa:g}
+z_beta = {zb:g}
+y_alpha = {ya:g}
 """
 
 #: keys of configs/citation.toml's [pipelines.airdata] that the head above sets itself
-OWN = {"sigma_accel", "sigma_gyro", "sigma_airspeed", "sigma_vane", "sigma_attitude"}
+OWN = {"sigma_accel", "sigma_gyro", "sigma_airspeed", "sigma_vane", "sigma_attitude", "measurement_model"}
 
 
 def citation_logic() -> str:
@@ -69,15 +78,17 @@ def citation_logic() -> str:
         m = re.match(r"\s*([a-z_0-9]+)\s*=", line)
         if m and m.group(1) in OWN:
             continue
-        if line.startswith("# noise levels"):
+        if line.startswith("# noise levels") or line.startswith("measurement_model"):
             continue
         out.append(line)
     return "# from configs/citation.toml:\n" + "\n".join(out).strip() + "\n"
 
 
 def profile(af: LightAirframe) -> str:
+    v = AIRFRAME_VANES[af.name]  # only the boom's position: what an owner can measure
     return HEAD.format(desc=af.description, name=af.name, mass=af.mass, S=af.wing_area, b=af.wingspan,
-                       vs=af.v_stall, vc=af.v_cruise, vne=af.v_ne) + citation_logic()
+                       vs=af.v_stall, vc=af.v_cruise, vne=af.v_ne, bx=v.x, by=v.y, bz=v.z, xa=-v.x, zb=-v.z,
+                       ya=-v.y) + citation_logic()
 
 
 def main() -> None:

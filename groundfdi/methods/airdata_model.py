@@ -133,7 +133,7 @@ def propagate(x: np.ndarray, u0: np.ndarray, u1: np.ndarray, dt: float, method: 
 class VaneModel:
     """Real-life air-data measurement model, eqs. (68)-(70) (vanes on a nose boom).
 
-    ``alpha_m = c_alpha0 + (1 + c_up) alpha + x_alpha q / V``            (69)
+    ``alpha_m = c_alpha0 + (1 + c_up) alpha + x_alpha q / V - y_alpha p / V`` (69) + y term
     ``beta_m  = c_beta0 + (1 + c_si) beta - x_beta r / V + z_beta p / V`` (70)
 
     ``c_alpha0``, ``c_beta0``: vane offsets [rad]; ``c_up``, ``c_si``: up-wash and side-wash
@@ -142,6 +142,9 @@ class VaneModel:
     (x_v, 0, z_v) sees alpha - x_v q / V and beta + (x_v r - z_v p) / V to first order, so the
     paper's terms are ``x_alpha = x_beta = -x_v`` and ``z_beta = -z_v``: the centre of gravity's
     position seen from the vane (a nose-boom vane ahead of the c.g. has negative ``x_alpha``).
+    ``y_alpha`` (our addition, issue 17; 0 = the paper's nose boom): a vane off the symmetry plane
+    at y_v (a wing-tip boom) also sees the roll rate, alpha + y_v p / V; ``y_alpha = -y_v`` in
+    the same convention (a right wing-tip boom has negative ``y_alpha``).
     Eq. (68): the airspeed sensor reads V (no correction).
     """
 
@@ -152,6 +155,7 @@ class VaneModel:
     c_si: float = 0.0
     x_beta: float = 0.0
     z_beta: float = 0.0
+    y_alpha: float = 0.0
 
 
 def measure(x: np.ndarray, u: np.ndarray, vane: VaneModel | None = None) -> np.ndarray:
@@ -162,7 +166,7 @@ def measure(x: np.ndarray, u: np.ndarray, vane: VaneModel | None = None) -> np.n
     y = x.copy()
     inv_v = 1.0 / x[0]
     p, q, r = u[3], u[4], u[5]
-    y[1] = vane.c_alpha0 + (1.0 + vane.c_up) * x[1] + vane.x_alpha * q * inv_v
+    y[1] = vane.c_alpha0 + (1.0 + vane.c_up) * x[1] + (vane.x_alpha * q - vane.y_alpha * p) * inv_v
     y[2] = vane.c_beta0 + (1.0 + vane.c_si) * x[2] + (vane.z_beta * p - vane.x_beta * r) * inv_v
     return y
 

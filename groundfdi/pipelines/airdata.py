@@ -24,6 +24,11 @@ verdicts, ``stale_reason`` names it); an IMU gap longer than ``max_gap_s`` (the 
 called during it) restarts the filter. Either way it resumes with a new initial measurement
 update, and verdicts are returned only after it.
 
+On the ground (``flying_only``: GPS ground speed below the airframe's ``in_flight_speed``, the
+criterion of the ``airspeed`` and ``health`` pipelines) nothing runs: the vanes hang in the wind
+and the model's 1/V does not hold on the take-off run; once flying the filter starts with a new
+initial measurement update (the start-up alarms of issue 17).
+
 ``groundfdi/calibrate/airdata.py`` fits T and eta to fault-free logs (``groundfdi calibrate --pipeline airdata``).
 """
 
@@ -112,6 +117,9 @@ class AirdataParams:
     c_si: float = param(0.0, doc="side-wash factor C_si (70)")
     x_beta: float = param(0.0, doc="beta vane position term x_beta of (70) (paper's sign)", units="m")
     z_beta: float = param(0.0, doc="beta vane position term z_beta of (70)", units="m")
+    y_alpha: float = param(0.0, doc="alpha vane lateral position term (minus the vane's y; a right "
+                           "wing-tip boom is negative): the vane sees alpha - y_alpha p / V; 0 = the "
+                           "paper's nose boom", units="m")
     ofc_threshold: list[float] = param([0.5, 0.0087, 0.0087], doc="OFC thresholds +/- a on f_bar "
                                        "[m/s, rad, rad]")
     ofc_window_s: float = param(3.0, doc="OFC sliding window", units="s", lo=0.1)
@@ -127,6 +135,11 @@ class AirdataParams:
                              "at most this times the fault-free innovation variance", lo=1.0)
     classify_max_s: float = param(3.0, doc="a detection becomes an active verdict at the latest this "
                                   "long after its start, kind known or not", units="s", lo=0.0)
+    flying_only: bool = param(True, doc="diagnose only while the GPS ground speed exceeds the airframe's "
+                              "in_flight_speed (0.8 x stall_speed unless set; ground speed is a signal no "
+                              "air-data fault touches): on the ground and the take-off run the vanes hang "
+                              "in the wind and the model's 1/V does not hold; the filter starts again, "
+                              "with a new initial update, once flying")
     stale_after_s: float = param(0.5, doc="a measurement older than this makes the pipeline stale",
                                  units="s", lo=0.01)
     max_gap_s: float = param(0.5, doc="IMU gap after which the filter restarts", units="s", lo=0.01)
@@ -165,7 +178,7 @@ class AirdataParams:
         if self.measurement_model != "vane":
             return None
         return VaneModel(self.c_alpha0, self.c_up, self.x_alpha, self.c_beta0, self.c_si, self.x_beta,
-                         self.z_beta)
+                         self.z_beta, self.y_alpha)
 
 
 def _fmt(i: int, est: dict[str, Any]) -> tuple[str, str]:
@@ -199,6 +212,8 @@ class AirdataPipeline(Pipeline):
     def __init__(self, params: AirdataParams, profile: Any) -> None:
         super().__init__(params, profile)
         self._ias = getattr(getattr(profile, "telemetry", None), "airspeed_kind", "TAS") == "IAS"
+        airframe = getattr(profile, "airframe", None)
+        self._flight_speed = airframe.in_flight_speed if params.flying_only and airframe is not None else 0.0
         self._required = self.required_signals + (("rho",) if self._ias else ())
         self._tuning = params.tuning()
         self._config = params.config()
@@ -242,6 +257,13 @@ class AirdataPipeline(Pipeline):
                 return f"no {n} for {age:.1f} s" if age < math.inf else f"no {n} yet"
         return ""
 
+    def _flying(self, sig: SignalState) -> bool:
+        """Ground speed above the airframe's in-flight speed (no gate without one or without GPS)."""
+        fs = self._flight_speed
+        if fs <= 0 or sig.time.get("groundspeed", -math.inf) == -math.inf:
+            return True
+        return bool(sig.value["groundspeed"] > fs)
+
     def _restart(self) -> None:
         """Forget the filter; the next samples start a new initial measurement update."""
         self.filter = None
@@ -269,6 +291,10 @@ class AirdataPipeline(Pipeline):
             self.stale, self.stale_reason = True, reason
             return []
         self.stale, self.stale_reason = False, ""
+        if not self._flying(sig):
+            if self._pend is not None:
+                self._restart()
+            return []
         if self._pend is not None and t - self._pend[0] > p.max_gap_s:
             self._restart()  # IMU gap: the state cannot be propagated across it
             self.restarts += 1
