@@ -146,6 +146,33 @@ class Result:
     kind_right: bool = False
     isolated: bool = False
     false_alarms: list[str] = dataclasses.field(default_factory=list)
+    causes: list[str] = dataclasses.field(default_factory=list)  # flight phase of each false alarm
+
+
+#: flight phases a false alarm is put down to (``cause``), in this order of precedence
+CAUSES = ("ground / lift-off", "roll in or out", "pull-up / push-over", "gusts (none of these)")
+
+
+def cause(tr: dict[str, Any], t: float) -> str:
+    """The flight phase in the 3 s before an alarm at ``t``, from the simulator's truth: on the ground
+    or within 10 s of lift-off, rolling (bank rate > 5 deg/s), changing the flight path (flight-path
+    rate > 1 deg/s), else the gusts."""
+    import numpy as np
+
+    tt = tr["t"]
+    w = (tt >= t - 3.0) & (tt <= t)
+    if not w.any():
+        return CAUSES[3]
+    air = np.flatnonzero(tr["on_ground"] == 0)
+    lift_off = tt[air[0]] if air.size else math.inf
+    if tr["on_ground"][w].any() or t < lift_off + 10.0:
+        return CAUSES[0]
+    dt = float(tt[1] - tt[0])
+    if np.abs(np.diff(np.degrees(tr["bank"][w]))).max(initial=0.0) / dt > 5.0:
+        return CAUSES[1]
+    if np.abs(np.diff(np.degrees(tr["gamma"][w]))).max(initial=0.0) / dt > 1.0:
+        return CAUSES[2]
+    return CAUSES[3]
 
 
 def replay_score(arg: tuple[Job, str, str]) -> Result:
@@ -166,7 +193,11 @@ def replay_score(arg: tuple[Job, str, str]) -> Result:
             out.detected_s = mine[0]["t"] - lo
             out.kind_right = mine[0].get("estimate", {}).get("kind") == kind
         out.isolated = bool(mine) and all(e["fault"] == SENSOR[sensor] for e in inside)
-    out.false_alarms = [f"{e['fault'].split('_')[0]} {e['t']:.0f} s" for e in raised if not lo <= e["t"] < hi]
+    false = [e for e in raised if not lo <= e["t"] < hi]
+    out.false_alarms = [f"{e['fault'].split('_')[0]} {e['t']:.0f} s" for e in false]
+    if false:
+        tr = lp.run(flight(j)).truth
+        out.causes = [cause(tr, e["t"]) for e in false]
     return out
 
 
@@ -212,6 +243,12 @@ def tables(results: list[Result], setting: str) -> list[str]:
             out.append(f"| {kind} | {turb} | {len(det)}/{len(ss)} | {sum(r.isolated for r in ss)}/{len(ss)} | "
                        f"{sum(r.kind_right for r in ss)}/{len(ss)} | {_fmt_delays(det)} | "
                        f"{sum(d <= allow for d in det)}/{len(ss)} |")
+    out += ["", "False alarms by sensor and by the flight phase in the 3 s before them (simulator truth):", "",
+            "| sensor | " + " | ".join(CAUSES) + " |", "|---|" + "---|" * len(CAUSES)]
+    for sensor in ("airspeed", "aoa", "sideslip"):
+        row = [sum(1 for r in rs for a, c in zip(r.false_alarms, r.causes, strict=True)
+                   if a.startswith(sensor) and c == k) for k in CAUSES]
+        out.append(f"| {sensor} | " + " | ".join(str(n) for n in row) + " |")
     fa = [f"- {r.job.airframe} {r.job.turbulence} {r.job.kind or 'fault-free'} (seed {r.job.seed}): "
           f"{', '.join(r.false_alarms[:8])}{' ...' if len(r.false_alarms) > 8 else ''}" for r in rs if r.false_alarms]
     if fa:

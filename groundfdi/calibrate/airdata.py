@@ -44,6 +44,39 @@ def fit_thresholds(
     return T, eta
 
 
+def fit_turbulence_thresholds(
+    C: np.ndarray, dC: np.ndarray, I2: np.ndarray, hours: float, pfa_per_hour: float, window: int, dt: float,
+    margin: float = 1.25, calm_quantile: float = 0.5, bins: int = 10,
+) -> tuple[list[float], list[float], list[float]]:
+    """Thresholds that follow the turbulence index, T_i(I^2) = T_i + k_i I^2, and eta_i.
+
+    T_i and eta_i are ``fit_thresholds`` on the calm samples (I^2 up to its ``calm_quantile``):
+    calm air keeps the sensitivity its own noise allows. Above that the samples are cut into
+    ``bins`` equal-count bins of I^2; k_i is the smallest gain that puts ``margin`` times the
+    largest C_ii of every bin below the threshold at the bin's lowest I^2 (the threshold grows
+    with I^2, so every sample of the bin is below it): ``k_i = max_bins (margin max C - T_i) /
+    I^2_low``, 0 when calm T_i already covers them.
+    """
+    ok = np.isfinite(I2) & np.all(np.isfinite(C), axis=1)
+    C, dC, I2 = C[ok], dC[ok], I2[ok]
+    if C.shape[0] < 10 * bins:
+        raise ValueError("no fault-free data")
+    cut = float(np.quantile(I2, calm_quantile))
+    calm = I2 <= cut
+    T, eta = fit_thresholds(C[calm], dC[calm], hours * float(calm.mean()), pfa_per_hour, window, dt,
+                            margin=margin)
+    rough = np.flatnonzero(~calm)
+    order = rough[np.argsort(I2[rough])]
+    k = [0.0, 0.0, 0.0]
+    for part in np.array_split(order, bins):
+        if part.size == 0:
+            continue
+        lo = max(float(I2[part[0]]), 1e-12)
+        for i in range(3):
+            k[i] = max(k[i], (margin * float(C[part, i].max()) - T[i]) / lo)
+    return T, eta, k
+
+
 @register("airdata")
 def calibrate(logs: list[Path], profile_path: Path, out_path: Path, pfa_per_hour: float) -> str:
     """Fit ``threshold`` (T) and ``eta`` of ``[pipelines.airdata]`` to fault-free ``logs`` replayed
@@ -59,7 +92,7 @@ def calibrate(logs: list[Path], profile_path: Path, out_path: Path, pfa_per_hour
     # collect C with the FDI switched off, so that no (false) flag changes the filter's updates
     probe = replace(prof, run=["airdata"], pipelines={**prof.pipelines,
                                                       "airdata": replace(params, threshold=[1e30, 1e30, 1e30])})
-    Cs, dCs, seconds, dts = [], [], 0.0, []
+    Cs, dCs, I2s, seconds, dts = [], [], [], 0.0, []
     for log in logs:
         s = record_log(log, probe).series.get("airdata")
         if not s or "C_V" not in s:
@@ -70,18 +103,28 @@ def calibrate(logs: list[Path], profile_path: Path, out_path: Path, pfa_per_hour
         t = s["t"][ok]
         Cs.append(np.column_stack([s["C_V"][ok], s["C_alpha"][ok], s["C_beta"][ok]]))
         dCs.append(np.column_stack([s["dC_V"][ok], s["dC_alpha"][ok], s["dC_beta"][ok]]))
+        I2s.append(s["turb"][ok])
         seconds += float(t[-1] - t[0])
         dts.append(float(np.median(np.diff(t))))
     if not Cs:
         raise ValueError("calibrate: no airdata series in the logs (is the profile's airdata running?)")
     C, dC = np.vstack(Cs), np.vstack(dCs)
-    T, eta = fit_thresholds(C, dC, seconds / 3600.0, pfa_per_hour, params.window, float(np.median(dts)))
+    dt = float(np.median(dts))
+    values: dict[str, list[float]] = {}
+    if params.adapt_thresholds:
+        T, eta, k = fit_turbulence_thresholds(C, dC, np.concatenate(I2s), seconds / 3600.0, pfa_per_hour,
+                                              params.window, dt)
+        values["pipelines.airdata.turbulence_gain"] = k
+    else:
+        T, eta = fit_thresholds(C, dC, seconds / 3600.0, pfa_per_hour, params.window, dt)
     note = (f"calibrated on {len(logs)} fault-free log(s), {seconds / 3600:.2f} h, "
             f"{pfa_per_hour:g} false alarms/h")
-    set_values(profile_path, out_path, {"pipelines.airdata.threshold": T, "pipelines.airdata.eta": eta},
-               note)
+    values |= {"pipelines.airdata.threshold": T, "pipelines.airdata.eta": eta}
+    set_values(profile_path, out_path, values, note)
     lines = [f"airdata: {note}"]
     for i, suf in enumerate(SERIES_SUFFIX):
         lines.append(f"  {suf:6s} T = {T[i]:.4g} (was {params.threshold[i]:.4g}), "
-                     f"eta = {eta[i]:.3g} (was {params.eta[i]:.3g}); max C seen {np.max(C[:, i]):.4g}")
+                     f"eta = {eta[i]:.3g} (was {params.eta[i]:.3g}); max C seen {np.max(C[:, i]):.4g}"
+                     + (f"; + {values['pipelines.airdata.turbulence_gain'][i]:.4g} I^2" if params.adapt_thresholds
+                        else ""))
     return "\n".join(lines)

@@ -35,22 +35,20 @@ initial measurement update (the start-up alarms of issue 17).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from ..alarms import AlarmPolicy
 from ..atmosphere import tas_from_ias
 from ..events import Verdict
-from ..methods.airdata_model import P_FAULTS, VaneModel
-from ..methods.ats_ukf import MODE_INIT, MODE_NAMES, AtsConfig, AtsUkf, UkfTuning
+from ..methods.airdata_model import P_FAULTS
+from ..methods.ats_ukf import MODE_INIT, MODE_NAMES, AtsUkf
+from ..methods.turbulence_index import TurbulenceIndex
 from ..pipeline import Pipeline, register
-from ..schema import param
 from ..signals import SignalState
+from .airdata_params import AirdataParams
 from .airdata_track import SensorTrack
 
-LU = "Lu et al. 2016"
 SENSORS = ("airspeed", "aoa", "ssa")
 FAULTS = ("airspeed_sensor", "aoa_sensor", "sideslip_sensor")
 SERIES_SUFFIX = ("V", "alpha", "beta")
@@ -59,126 +57,6 @@ LABEL = ("AIRSPEED", "AOA", "SSA")
 OUTPUTS = ("airspeed", "aoa", "ssa", "roll", "pitch", "yaw")
 IMU = ("ax", "ay", "az", "gyro_x", "gyro_y", "gyro_z")
 START_GRACE_S = 5.0  # s, a required signal never heard is not "stale" this long after the start
-
-
-def _three(name: str, v: list[float]) -> None:
-    if len(v) != 3:
-        raise ValueError(f"{name}: 3 values [V, alpha, beta], got {len(v)}")
-
-
-@dataclass
-class AirdataParams:
-    """ATS-UKF air-data fault diagnosis (Lu et al. 2016)."""
-
-    alpha0: float = param(0.8, doc="sigma-point spread alpha_0 of (31)", lo=1e-3, hi=1.0, source=LU + " III A")
-    beta0: float = param(2.0, doc="sigma-point prior-distribution factor beta_0 of (31)", lo=0.0,
-                         source=LU + " III A")
-    kappa: float = param(0.0, doc="secondary sigma-point scaling kappa of (31)", source=LU + " III A")
-    sigma_accel: float = param(1e-3, doc="IMU specific-force noise sigma_wx,y,z", units="m/s^2", lo=0.0,
-                               source=LU + " after (50)")
-    sigma_gyro: float = param(1.8e-5, doc="IMU rate noise sigma_wp,q,r", units="rad/s", lo=0.0,
-                              source=LU + " after (50)")
-    sigma_airspeed: float = param(0.1, doc="airspeed noise sigma_vV", units="m/s", lo=1e-6,
-                                  source=LU + " after (50)")
-    sigma_vane: float = param(0.0018, doc="AoA / sideslip vane noise", units="rad", lo=1e-9,
-                              source=LU + " after (50)")
-    sigma_attitude: float = param(0.0018, doc="Euler-angle noise", units="rad", lo=1e-9,
-                                  source=LU + " after (50)")
-    q_air: list[float] = param([0.0, 0.0, 0.0], doc="extra random-walk noise density on V, alpha, beta "
-                               "for air-mass motion (turbulence) the kinematic model does not see "
-                               "[m/s/sqrt(s), rad/sqrt(s), rad/sqrt(s)]; 0 = the paper")
-    integrator: str = param("heun", doc="integration of the sigma points over the sample interval (32): "
-                            "heun (trapezoid) or rk4", choices=("heun", "rk4"))
-    init_state: list[float] = param([], doc="initial state [V, alpha, beta, phi, theta, psi]; "
-                                    "empty = the first measurements")
-    p0: list[float] = param([1e4, 1e-2, 1e-2, 1e-2, 1e-2, 1e-2], doc="initial covariance diagonal P_0")
-    window: int = param(10, doc="innovation-covariance window N of (66)", units="samples", lo=2)
-    eta: list[float] = param([5e-3, 2e-5, 2e-5], doc="stop of the initial update: |Delta C_ii| < eta_i (65)",
-                             source=LU + " III D")
-    threshold: list[float] = param([0.2, 1e-4, 5e-5], doc="FDI thresholds T_i on C_ii [m^2/s^2, rad^2, rad^2]",
-                                   source=LU + " III D")
-    variant: str = param("ats", doc="ats = ATS-UKF; rts, ukf = the paper's comparison filters (no FDI)",
-                         choices=("ats", "rts", "ukf"))
-    fault_columns: str = param("flagged", doc="faults the three-step update estimates: the flagged "
-                               "sensors, or all three", choices=("flagged", "all"))
-    rewind_s: float = param(5.0, doc="at a new detection, undo the state corrections the sensor's "
-                            "innovations made in the last rewind_s (the fault leaking in before it "
-                            "was detected); 0 = the paper", units="s", lo=0.0)
-    hold_z: float = param(3.0, doc="a flagged sensor stays flagged while the window mean of its fault "
-                          "estimate f_hat exceeds hold_z times its standard deviation sqrt(P^f) (a "
-                          "standing fault is not reported cleared); 0 = the paper (C_ii > T_i alone)",
-                          lo=0.0)
-    measurement_model: str = param("simple", doc="simple = (19)-(24); vane = real-life boom model "
-                                   "(68)-(70)", choices=("simple", "vane"))
-    c_alpha0: float = param(0.0, doc="alpha vane offset C_alpha0 (69)", units="rad")
-    c_up: float = param(0.0, doc="up-wash factor C_up (69)")
-    x_alpha: float = param(0.0, doc="alpha vane position term x_alpha of (69) (paper's sign)", units="m")
-    c_beta0: float = param(0.0, doc="beta vane offset C_beta0 (70)", units="rad")
-    c_si: float = param(0.0, doc="side-wash factor C_si (70)")
-    x_beta: float = param(0.0, doc="beta vane position term x_beta of (70) (paper's sign)", units="m")
-    z_beta: float = param(0.0, doc="beta vane position term z_beta of (70)", units="m")
-    y_alpha: float = param(0.0, doc="alpha vane lateral position term (minus the vane's y; a right "
-                           "wing-tip boom is negative): the vane sees alpha - y_alpha p / V; 0 = the "
-                           "paper's nose boom", units="m")
-    ofc_threshold: list[float] = param([0.5, 0.0087, 0.0087], doc="OFC thresholds +/- a on f_bar "
-                                       "[m/s, rad, rad]")
-    ofc_window_s: float = param(3.0, doc="OFC sliding window", units="s", lo=0.1)
-    ofc_excursions: int = param(3, doc="alternating threshold excursions in the window that make one "
-                                "full oscillation", lo=2)
-    ofc_hold_s: float = param(0.5, doc="OFC stays on this long after the last excursion", units="s", lo=0.0)
-    drift_t: float = param(4.0, doc="slope t-statistic above which a fault is a drift", lo=0.0)
-    drift_fraction: float = param(0.25, doc="and the slope explains at least this fraction of the fault",
-                                  lo=0.0)
-    drift_min_span_s: float = param(0.5, doc="fault-estimate span needed before a kind is called",
-                                    units="s", lo=0.0)
-    fit_ratio: float = param(1.5, doc="a line fits the fault estimate when its residual variance is "
-                             "at most this times the fault-free innovation variance", lo=1.0)
-    classify_max_s: float = param(3.0, doc="a detection becomes an active verdict at the latest this "
-                                  "long after its start, kind known or not", units="s", lo=0.0)
-    flying_only: bool = param(True, doc="diagnose only while the GPS ground speed exceeds the airframe's "
-                              "in_flight_speed (0.8 x stall_speed unless set; ground speed is a signal no "
-                              "air-data fault touches): on the ground and the take-off run the vanes hang "
-                              "in the wind and the model's 1/V does not hold; the filter starts again, "
-                              "with a new initial update, once flying")
-    stale_after_s: float = param(0.5, doc="a measurement older than this makes the pipeline stale",
-                                 units="s", lo=0.01)
-    max_gap_s: float = param(0.5, doc="IMU gap after which the filter restarts", units="s", lo=0.01)
-    meas_max_lag_s: float = param(0.05, doc="measurements older than this before the filter epoch are "
-                                  "not used in its update", units="s", lo=0.0)
-    alarm: AlarmPolicy = param(AlarmPolicy(raise_s=0.0, clear_s=2.0),
-                               doc="alarm policy (no raise delay: the verdict itself waits until the kind is known)")
-
-    def validate(self) -> None:
-        for name in ("q_air", "eta", "threshold", "ofc_threshold"):
-            _three(name, getattr(self, name))
-        if self.init_state and len(self.init_state) != 6:
-            raise ValueError(f"init_state: 6 values or none, got {len(self.init_state)}")
-        if len(self.p0) != 6 or min(self.p0) <= 0:
-            raise ValueError("p0: 6 positive values")
-        if min(self.threshold) <= 0 or min(self.eta) <= 0 or min(self.ofc_threshold) <= 0:
-            raise ValueError("threshold, eta and ofc_threshold must be positive")
-        if min(self.q_air) < 0:
-            raise ValueError("q_air must be >= 0")
-
-    # --- builders ---------------------------------------------------------------------
-    def tuning(self) -> UkfTuning:
-        return UkfTuning(
-            sigma_w=(self.sigma_accel,) * 3 + (self.sigma_gyro,) * 3,
-            sigma_v=(self.sigma_airspeed, self.sigma_vane, self.sigma_vane) + (self.sigma_attitude,) * 3,
-            alpha0=self.alpha0, beta0=self.beta0, kappa=self.kappa,
-            q_air=(self.q_air[0], self.q_air[1], self.q_air[2]), integrator=self.integrator)
-
-    def config(self) -> AtsConfig:
-        return AtsConfig(window=self.window, eta=(self.eta[0], self.eta[1], self.eta[2]),
-                         threshold=(self.threshold[0], self.threshold[1], self.threshold[2]),
-                         variant=self.variant, fault_columns=self.fault_columns,
-                         rewind_s=self.rewind_s, hold_z=self.hold_z)
-
-    def vane(self) -> VaneModel | None:
-        if self.measurement_model != "vane":
-            return None
-        return VaneModel(self.c_alpha0, self.c_up, self.x_alpha, self.c_beta0, self.c_si, self.x_beta,
-                         self.z_beta, self.y_alpha)
 
 
 def _fmt(i: int, est: dict[str, Any]) -> tuple[str, str]:
@@ -224,6 +102,9 @@ class AirdataPipeline(Pipeline):
         self._last_used = dict.fromkeys(OUTPUTS, -math.inf)
         self._tracks = [SensorTrack(i, params) for i in range(P_FAULTS)]
         self._T = tuple(params.threshold)
+        self._T0 = np.array(params.threshold, float)
+        self._k_turb = np.array(params.turbulence_gain, float) if params.adapt_thresholds else None
+        self._turb = TurbulenceIndex(*params.turbulence_tau_s)
         self.restarts = 0
         self._t_first = math.nan
         self._ran = False
@@ -300,6 +181,7 @@ class AirdataPipeline(Pipeline):
             self.restarts += 1
         v = sig.value
         u = np.array([v["ax"], v["ay"], v["az"], v["gyro_x"], v["gyro_y"], v["gyro_z"]])
+        self.series["turb"] = self._turb.update(t, v["ay"], v["az"])
         pend, self._pend = self._pend, (t, u)
         if pend is None:
             return []
@@ -337,6 +219,9 @@ class AirdataPipeline(Pipeline):
         self._ran = True
         dt = te - self._t_epoch
         self._t_epoch = te
+        if self._k_turb is not None:  # thresholds that follow the weather
+            f.T = self._T0 + self._k_turb * self.series["turb"]
+            self._T = tuple(f.T.tolist())
         try:
             r = f.step(u, y, dt, avail)
         except np.linalg.LinAlgError:  # covariance no longer positive definite: start again
