@@ -1,7 +1,7 @@
 """Evaluation of the ``airdata`` pipeline on flights unlike its own (issue 17, item 3).
 
     python benchmarks/airdata_field_eval.py [--out out/airdata_field] [--airframes a,b,c]
-        [--setting calibrated|paper|both] [--kinds "T1 V bias +2,..."] [--procs 2] [--no-doc]
+        [--setting paper,calibrated,adaptive|all] [--kinds "T1 V bias +2 m/s,..."] [--procs 2] [--no-doc]
 
 The truth is the light-aircraft simulator (``groundfdi.sim.lightplane`` with ``vanes=True``,
 ``lightplane_vanes``): point-mass flight with lift, drag, side force and a weathercocking yaw
@@ -75,6 +75,7 @@ CATALOGUE: dict[str, tuple[lp.Fault, str, str, float]] = {
     "SSA bias +1 deg": (lp.Fault("ssa_bias", ONSET, 1 * DEG, t_end=ONSET + 10), "ssa", "bias", 2.0),
     "AoA bias +3 deg to the end": (lp.Fault("aoa_bias", ONSET, 3 * DEG), "aoa", "bias", 2.0),
 }
+SETTINGS = ("paper", "calibrated", "adaptive")
 FREE_TURB = ("none", "very_light", "light", "light")  # cycled over the fault-free held-out flights
 
 
@@ -125,11 +126,18 @@ def make_log(j: Job) -> tuple[str, float | None]:
     return j.path, rec.crash_t
 
 
-def calibrate(job: tuple[str, list[str], str]) -> tuple[str, str]:
-    """`groundfdi calibrate --pipeline airdata` (the CLI, as a user runs it); (profile, report)."""
-    airframe, logs, out = job
+def calibrate(job: tuple[str, list[str], str, bool]) -> tuple[str, str]:
+    """`groundfdi calibrate --pipeline airdata` (the CLI, as a user runs it) from the user-style
+    profile, with ``adapt_thresholds`` switched on when ``adaptive``; (profile, report)."""
+    from groundfdi.profile.edit import set_values
+
+    airframe, logs, out, adaptive = job
+    src = PROFILES / f"{airframe}.toml"
+    if adaptive:
+        src = set_values(src, Path(out).with_suffix(".start.toml"), {"pipelines.airdata.adapt_thresholds": True},
+                         "the adaptive setting of benchmarks/airdata_field_eval.py")
     cmd = [sys.executable, "-m", "groundfdi.cli", "calibrate", *logs, "--pipeline", "airdata",
-           "--profile", str(PROFILES / f"{airframe}.toml"), "--out", out]
+           "--profile", str(src), "--out", out]
     r = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT,
                        env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin", "COLUMNS": "200"})
     if r.returncode != 0:
@@ -263,7 +271,9 @@ def main() -> None:
     ap.add_argument("--free-flights", type=int, default=8, help="fault-free held-out flights of 15 min "
                     "(none / very light / light / light, cycled), plus one in moderate turbulence per airframe")
     ap.add_argument("--kinds", default=",".join(CATALOGUE), help="comma-separated catalogue names")
-    ap.add_argument("--setting", default="both", choices=("calibrated", "paper", "both"))
+    ap.add_argument("--setting", default="all", help="comma-separated: paper (the profile as written: the "
+                    "paper's thresholds), calibrated (fixed T fitted by calibrate), adaptive (T + k I^2 fitted by "
+                    "calibrate), or all")
     ap.add_argument("--procs", type=int, default=2, choices=(1, 2))
     ap.add_argument("--no-doc", action="store_true", help="print only, do not write docs/airdata.md")
     a = ap.parse_args()
@@ -294,18 +304,23 @@ def main() -> None:
                 slug = "".join(c if c.isalnum() else "_" for c in kind)
                 held.append(Job(str(logs / f"fault_{af}_{turb}_{slug}_{seed}.tlog"), af, seed, turb, kind,
                                 duration_s=FAULT_S))
-    settings = ("calibrated", "paper") if a.setting == "both" else (a.setting,)
-    cal_jobs = [j for af in airframes for j in cal[af]] if "calibrated" in settings else []
+    settings = SETTINGS if a.setting == "all" else tuple(x for x in a.setting.split(",") if x)
+    if not settings or set(settings) - set(SETTINGS):
+        raise SystemExit(f"--setting: {a.setting!r}; known: {', '.join(SETTINGS)}, all")
+    fitted = [s for s in settings if s != "paper"]
+    cal_jobs = [j for af in airframes for j in cal[af]] if fitted else []
     with Pool(a.procs) as pool:
         crashed = {p: t for p, t in pool.map(make_log, cal_jobs + held, chunksize=1) if t is not None}
         print(f"{len(cal_jobs)} calibration and {len(held)} held-out logs in {logs} "
               f"({time.perf_counter() - t0:.0f} s)", flush=True)
         profiles = {("paper", af): str(PROFILES / f"{af}.toml") for af in airframes}
         reports: dict[str, str] = {}
-        if "calibrated" in settings:
-            cj = [(af, [j.path for j in cal[af]], str(work / f"{af}.calibrated.toml")) for af in airframes]
-            for af, (prof, rep) in zip(airframes, pool.map(calibrate, cj, chunksize=1), strict=True):
-                profiles[("calibrated", af)], reports[af] = prof, rep
+        cj = [(af, [j.path for j in cal[af]], str(work / f"{af}.{s}.toml"), s == "adaptive")
+              for s in fitted for af in airframes]
+        for (af, _, prof, adaptive), (_, rep) in zip(cj, pool.map(calibrate, cj, chunksize=1), strict=True):
+            s = "adaptive" if adaptive else "calibrated"
+            profiles[(s, af)], reports[f"{af} ({s})"] = prof, rep
+        if cj:
             print(f"calibrated ({time.perf_counter() - t0:.0f} s)", flush=True)
         rjobs = [(j, s, profiles[(s, j.airframe)]) for s in settings for j in held]
         results = pool.map(replay_score, rjobs, chunksize=1)
