@@ -126,12 +126,14 @@ def make_log(j: Job) -> tuple[str, float | None]:
     return j.path, rec.crash_t
 
 
-def calibrate(job: tuple[str, list[str], str, bool]) -> tuple[str, str]:
+def calibrate(job: tuple[str, list[str], str, bool, bool]) -> tuple[str, str]:
     """`groundfdi calibrate --pipeline airdata` (the CLI, as a user runs it) from the user-style
     profile, with ``adapt_thresholds`` switched on when ``adaptive``; (profile, report)."""
     from groundfdi.profile.edit import set_values
 
-    airframe, logs, out, adaptive = job
+    airframe, logs, out, adaptive, reuse = job
+    if reuse and Path(out).is_file():
+        return out, f"(calibrated profile {out} reused)"
     src = PROFILES / f"{airframe}.toml"
     if adaptive:
         src = set_values(src, Path(out).with_suffix(".start.toml"), {"pipelines.airdata.adapt_thresholds": True},
@@ -274,6 +276,11 @@ def main() -> None:
     ap.add_argument("--setting", default="all", help="comma-separated: paper (the profile as written: the "
                     "paper's thresholds), calibrated (fixed T fitted by calibrate), adaptive (T + k I^2 fitted by "
                     "calibrate), or all")
+    ap.add_argument("--fault-turbulence", default="very_light,light", help="turbulence classes of the fault flights")
+    ap.add_argument("--moderate", action=argparse.BooleanOptionalAction, default=True,
+                    help="one fault-free flight in moderate turbulence per airframe")
+    ap.add_argument("--reuse-calibration", action="store_true",
+                    help="use calibrated profiles already in the work directory (same code only!)")
     ap.add_argument("--procs", type=int, default=2, choices=(1, 2))
     ap.add_argument("--no-doc", action="store_true", help="print only, do not write docs/airdata.md")
     a = ap.parse_args()
@@ -294,12 +301,14 @@ def main() -> None:
     for j in range(a.free_flights):
         af, seed, turb = airframes[j % len(airframes)], FREE_SEED0 + j, FREE_TURB[j % len(FREE_TURB)]
         held.append(Job(str(logs / f"free_{af}_{turb}_{seed}.tlog"), af, seed, turb, gap=j % 2 == 1))
-    for i, af in enumerate(airframes):
+    for i, af in enumerate(airframes if a.moderate else ()):
         seed = FREE_SEED0 + 90 + i
         held.append(Job(str(logs / f"free_{af}_moderate_{seed}.tlog"), af, seed, "moderate"))
     for n, kind in enumerate(kinds):
         for i, af in enumerate(airframes):
             for k, turb in enumerate(("very_light", "light")):
+                if turb not in a.fault_turbulence.split(","):
+                    continue
                 seed = FAULT_SEED0 + 10 * n + 2 * i + k
                 slug = "".join(c if c.isalnum() else "_" for c in kind)
                 held.append(Job(str(logs / f"fault_{af}_{turb}_{slug}_{seed}.tlog"), af, seed, turb, kind,
@@ -315,9 +324,9 @@ def main() -> None:
               f"({time.perf_counter() - t0:.0f} s)", flush=True)
         profiles = {("paper", af): str(PROFILES / f"{af}.toml") for af in airframes}
         reports: dict[str, str] = {}
-        cj = [(af, [j.path for j in cal[af]], str(work / f"{af}.{s}.toml"), s == "adaptive")
-              for s in fitted for af in airframes]
-        for (af, _, prof, adaptive), (_, rep) in zip(cj, pool.map(calibrate, cj, chunksize=1), strict=True):
+        cj = [(af, [j.path for j in cal[af]], str(work / f"{af}.{s}.toml"), s == "adaptive",
+               a.reuse_calibration) for s in fitted for af in airframes]
+        for (af, _, prof, adaptive, _), (_, rep) in zip(cj, pool.map(calibrate, cj, chunksize=1), strict=True):
             s = "adaptive" if adaptive else "calibrated"
             profiles[(s, af)], reports[f"{af} ({s})"] = prof, rep
         if cj:
