@@ -60,6 +60,14 @@ class LinkStats:
     last_seen: dict[str, float] = field(default_factory=dict)
     interval: dict[str, float] = field(default_factory=dict)  # EWMA of the receive interval
 
+    def heard(self, msg_type: str, t: float) -> None:
+        """One message (or onboard sample) of ``msg_type`` at ``t``: counted, first/last heard."""
+        self.messages += 1
+        self.count[msg_type] += 1
+        if self.first_heard != self.first_heard:
+            self.first_heard = t
+        self.last_heard = t
+
     def rate(self, msg_type: str) -> float:
         dt = self.interval.get(msg_type)
         return 1.0 / dt if dt else 0.0
@@ -141,11 +149,7 @@ class Aircraft:
         if self._component and hdr.srcComponent != self._component:
             link.ignored_component += 1
             return []
-        link.messages += 1
-        link.count[mtype] += 1
-        if link.first_heard != link.first_heard:
-            link.first_heard = recv_t
-        link.last_heard = recv_t
+        link.heard(mtype, recv_t)
         self.t_rel = t_rel
         # a duplicate is a packet of this component seen among its last DUPLICATE_WINDOW: same id,
         # sequence number and payload (the same aircraft heard over two radios). A sender that
@@ -199,11 +203,7 @@ class Aircraft:
         ``source`` (its message or topic): counted and rated as a message type, a sample older than
         the source's last is out of order; then stored and stepped as ``handle`` does."""
         link = self.link
-        link.messages += 1
-        link.count[source] += 1
-        if link.first_heard != link.first_heard:
-            link.first_heard = t
-        link.last_heard = t
+        link.heard(source, t)
         self.t_rel = t_rel
         last = self._last_t.get(source)
         if last is not None:

@@ -97,9 +97,7 @@ def replay(
         n += 1
         events = route(msg, recv_t, recv_t - first)
         if events and sinks:
-            for ev in events:
-                for s in sinks:
-                    s(ev)
+            _to_sinks(events, sinks)
         if progress is not None and not n & 0x3FFF:
             progress(n)
     wall = time.perf_counter() - wall0
@@ -181,9 +179,7 @@ def _replay_onboard(log_path: str | Path, kind: str, router: Router, record_seri
             last = t
             events = handle(src, t, updates, t - t0)
             if events and sinks:
-                for ev in events:
-                    for s in sinks:
-                        s(ev)
+                _to_sinks(events, sinks)
             if progress is not None and not n & 0x3FFF:
                 progress(n)
         if n == 0:
@@ -246,6 +242,12 @@ def _unreadable_warning(log_path: str | Path, stats: ReadStats) -> list[str]:
         return [f"{p}: {100 * stats.skipped_bytes / size:.0f}% of the file is not readable MAVLink records "
                 "(the wrong file, or badly damaged)"]
     return []
+
+
+def _to_sinks(events: list[Event], sinks: list[Callable[[Event], None]]) -> None:
+    for ev in events:
+        for s in sinks:
+            s(ev)
 
 
 def write_report(report: dict[str, Any], path: str | Path) -> None:
