@@ -100,6 +100,15 @@ def read_jsonl(path: str | Path) -> list[dict[str, Any]]:
     return out
 
 
+def headline(ev: Event) -> tuple[str, str, str]:
+    """(state, fault, message) as shown to the operator: a latched alarm's ``condition_cleared``
+    note reads as the alarm itself, "latched"."""
+    if ev.fault == CONDITION_CLEARED:
+        fault = ev.evidence.get("alarm", ev.fault)
+        return "latched", fault, ev.message.removeprefix(f"{fault} ")
+    return ev.state, ev.fault, ev.message
+
+
 class ConsoleSink:
     STYLE = {"critical": "bold white on red", "warning": "bold black on yellow", "info": "cyan"}
 
@@ -113,12 +122,9 @@ class ConsoleSink:
     def __call__(self, ev: Event) -> None:
         style = self.STYLE.get(ev.severity, "") if ev.state == "raised" else "green"
         est = ", ".join(f"{k}={v}" for k, v in ev.to_dict()["estimate"].items())
-        label, fault = ev.state.upper(), ev.fault
-        if fault == CONDITION_CLEARED:  # a latched alarm waits for the operator: name the alarm
-            label, fault = "LATCHED", ev.evidence.get("alarm", fault)
-        msg = ev.message.removeprefix(f"{fault} ")
+        label, fault, msg = headline(ev)
         self.console.print(
-            f"[{style}]{label:7s}[/] t={ev.t:8.1f}s sys{ev.sysid} {ev.pipeline}/{fault}"
+            f"[{style}]{label.upper():7s}[/] t={ev.t:8.1f}s sys{ev.sysid} {ev.pipeline}/{fault}"
             f" {ev.sensor}: {msg}" + (f" ({est})" if est else ""),
             highlight=False,
         )

@@ -231,7 +231,8 @@ def test_a_critical_alarm_latches_until_cleared_and_acknowledged(tmp_path: Path)
     assert pit == [("airspeed_sensor", "raised"), ("condition_cleared", "raised")], pit
     [entry] = m.board.visible()
     assert entry.status == "LATCHED" and m.board.ringing
-    assert "LATCHED" in render(m, 200, 60)
+    text = render(m, 200, 60)
+    assert "LATCHED" in text and "health/airspeed_sensor latched: condition cleared" in text  # list, events
     clock.t += 2.0
     done = m.acknowledge()
     assert [e.key for e in done] == [entry.key]

@@ -38,6 +38,7 @@ from rich.panel import Panel
 from rich.table import Table
 from rich.text import Text
 
+from ..sinks import headline
 from .board import AlarmEntry
 from .render_budget import RenderBudget
 from .views import STYLE_ALARM, STYLE_LOST, AircraftView, fmt_clock, fmt_estimate
@@ -275,8 +276,8 @@ class Dashboard:
         tb.add_column(ratio=1, no_wrap=True, overflow="ellipsis")
         for unix, ev in recent[-(rows - 1):][::-1]:
             st = {"critical": "red", "warning": "yellow"}.get(ev.severity, "dim") if ev.state == "raised" else "green"
-            tb.add_row(fmt_clock(unix), Text(f"sys{ev.sysid} {ev.pipeline}/{ev.fault} {ev.state}: {ev.message}",
-                                          style=st))
+            state, fault, msg = headline(ev)
+            tb.add_row(fmt_clock(unix), Text(f"sys{ev.sysid} {ev.pipeline}/{fault} {state}: {msg}", style=st))
         return tb
 
 
