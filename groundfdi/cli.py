@@ -133,15 +133,9 @@ def cmd_simulate(a: argparse.Namespace) -> int:
 
 
 def cmd_calibrate(a: argparse.Namespace) -> int:
-    from .calibrate import calibrator, check_logs
-    from .profile import find_config
+    from .calibrate import calibration_job, check_logs
 
-    try:
-        fn = calibrator(a.pipeline)
-    except KeyError as e:
-        raise SystemExit(f"calibrate: {e.args[0]}") from None
-    src = find_config(a.profile)
-    out = Path(a.out) if a.out else src.with_name(src.stem + ".calibrated.toml")
+    fn, src, out = calibration_job(a.pipeline, a.profile, a.out, "calibrate")
     logs = [Path(x) for x in a.logs]
     _hours, lines = check_logs(logs, a.pfa_per_hour)
     for line in lines:

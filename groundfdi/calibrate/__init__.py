@@ -53,6 +53,20 @@ def calibrator(name: str) -> Calibrator:
         raise KeyError(f"pipeline {name!r} has no calibration; calibrated: {', '.join(sorted(REGISTRY))}") from None
 
 
+def calibration_job(pipeline: str, profile: str, out: str | None, command: str) -> tuple[Calibrator, Path, Path]:
+    """(the calibration, the profile it starts from, the profile it writes: ``out`` or
+    NAME.calibrated.toml beside the source) for ``groundfdi calibrate`` and ``fleet calibrate``;
+    an unknown pipeline exits with one line naming ``command``."""
+    from ..profile import find_config
+
+    try:
+        fn = calibrator(pipeline)
+    except KeyError as e:
+        raise SystemExit(f"{command}: {e.args[0]}") from None
+    src = find_config(profile)
+    return fn, src, Path(out) if out else src.with_name(src.stem + ".calibrated.toml")
+
+
 #: below this many hours of fault-free logs calibrate warns: the fitted tails then rest on a few
 #: minutes of each residual (the reference calibrations of docs/airspeed.md use tens of hours)
 MIN_HOURS = 1.0

@@ -110,16 +110,10 @@ def cmd_fleet_sweep(a: argparse.Namespace) -> int:
 
 
 def cmd_fleet_calibrate(a: argparse.Namespace) -> int:
-    from ..calibrate import calibrator, check_logs
-    from ..profile import find_config
+    from ..calibrate import calibration_job, check_logs
     from .engine import close_client, cluster_mapper, fleet_progress
 
-    try:
-        fn = calibrator(a.pipeline)
-    except KeyError as e:
-        raise SystemExit(f"fleet calibrate: {e.args[0]}") from None
-    src = find_config(a.profile)
-    out = Path(a.out) if a.out else src.with_name(src.stem + ".calibrated.toml")
+    fn, src, out = calibration_job(a.pipeline, a.profile, a.out, "fleet calibrate")
     logs = _logs(a.paths)
     err = Console(stderr=True)
     client = _client(a)
