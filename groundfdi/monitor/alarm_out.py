@@ -68,10 +68,13 @@ class AlarmOutput:
                 if recv_t is not None and self._real_clock:
                     stats.latencies.append(time.time() - recv_t)
 
-    def acknowledge(self, index: int | None, t0: float, aircraft: Callable[[int], Any]) -> list[AlarmEntry]:
+    def acknowledge(self, index: int | None, t0: float, aircraft: Callable[[int], Any],
+                    route: Callable[[AlarmEntry, float], None] | None = None) -> list[AlarmEntry]:
         """The operator acknowledges alarm ``index`` (1-based as listed) or all: the bell stops,
         each acknowledgement is logged with who and when, and a latched alarm whose condition
-        has cleared clears (the alarm manager decides). ``aircraft``: sysid -> Aircraft or None."""
+        has cleared clears (the alarm manager decides). ``aircraft``: sysid -> Aircraft or None.
+        ``route`` (sharded): hands each acknowledgement to the worker process that owns the
+        aircraft, whose alarm manager decides there; what it releases comes back as events."""
         unix = self.clock()
         t_rel = unix - t0
         done = self.board.acknowledge(index, unix)
@@ -80,6 +83,9 @@ class AlarmOutput:
             ac = aircraft(e.sysid)
             if self.log is not None:
                 self.log.write(ack_record(e, t_rel, unix, ac.t if ac else math.nan, self.operator))
+            if route is not None:
+                route(e, t_rel)
+                continue
             pa = ac.alarms.get(e.pipeline) if ac is not None else None
             if pa is not None:
                 released += pa.acknowledge(e.fault, e.sensor, ac.t, t_rel)

@@ -31,6 +31,9 @@ def add_commands(sub: Any) -> None:
                    help="write a .tlog of every packet accepted, at its reception time (default: next to the "
                         "alarm log, ALARMLOG-YYYYmmdd-HHMMSS.tlog)")
     m.add_argument("--no-record", action="store_true", help="do not write the .tlog")
+    m.add_argument("--workers", type=_workers, metavar="N",
+                   help="run the aircraft's pipelines in N worker processes (by system id; 0: in this process; "
+                        "default: the config's workers, 0)")
     m.add_argument("--duration", type=float, help="stop after this many seconds (scripts, tests)")
     m.set_defaults(fn=cmd_monitor)
 
@@ -60,12 +63,22 @@ def cmd_monitor(a: argparse.Namespace) -> int:
     record = None if a.no_record else a.record or (default_record_path(alarm_log) if alarm_log else None)
     mon = Monitor(cfg, connect, a.statustext_out if a.statustext_out else None, a.alarm_log,
                   allow_remote=a.allow_remote, sinks=_headless_sinks(out) if a.no_dashboard else (),
-                  request_rates=a.request_rates, record=record)
+                  request_rates=a.request_rates, record=record, workers=a.workers, dashboard=not a.no_dashboard)
     try:
         return asyncio.run(run_monitor(mon, dashboard=not a.no_dashboard, duration=a.duration, console=out))
     except OSError as e:  # a port in use, a serial device that is not there
         Console(stderr=True).print(f"[bold red]error:[/] {e.strerror or e}", highlight=False, soft_wrap=True)
         return 2
+
+
+def _workers(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        n = -1
+    if not 0 <= n <= 64:
+        raise argparse.ArgumentTypeError(f"expected a number of worker processes 0-64, got {text!r}")
+    return n
 
 
 def _headless_sinks(console: Console) -> list[Any]:

@@ -18,6 +18,10 @@ links and every ``--statustext-out``. An alarm is therefore in
 the log before anybody is shown or sent it, and a crash of the monitor loses
 none; the log's fsync (against a crash of the machine) follows in a thread.
 
+Sharded (``workers`` > 0, ``monitor --workers N``): this process keeps the links, the recording,
+the alarms out and the dashboard; the aircraft's pipelines run in N worker processes by system
+id (``shard``, ``worker``), through the same ``Router``/``Aircraft``.
+
 Times: ``recv_t`` is the wall clock at reception (the aircraft's time base
 follows its boot clock as in replay); event ``t`` is seconds since the
 monitor started.
@@ -37,16 +41,18 @@ from pathlib import Path
 from typing import Any
 
 from ..aircraft import Aircraft
-from ..events import Event, Verdict
+from ..events import Event
 from ..profile import MonitorConfig
 from ..router import Router
 from .alarm_log import DurableAlarmLog
 from .alarm_out import AlarmOutput
 from .board import AlarmBoard, AlarmEntry
+from .housekeeping import link_watch, preload, set_latching
 from .ingest import Admission
 from .links import Link
 from .rate_requests import RateRequester
 from .record import TlogRecorder
+from .shard import ShardPool
 from .signing import load_signing_key
 from .statustext_out import StatusEncoder
 from .udp import UdpOut
@@ -100,6 +106,8 @@ class Monitor:
         measure: bool = False,
         request_rates: bool | None = None,
         record: str | Path | None = None,
+        workers: int | None = None,
+        dashboard: bool = False,
     ) -> None:
         self.config = config
         self.clock = clock
@@ -116,9 +124,17 @@ class Monitor:
         # links drop other system ids from their header, before parsing (``ingest.Admission``)
         self.admission = None if config.adopts(0) else Admission(
             (int(k) for k in config.aircraft), self.router.gcs, self.router.not_diagnosed)
+        n = config.workers if workers is None else workers
+        ask = config.request_rates if request_rates is None else request_rates
+        self._real_clock = clock is time.time
+        self._measure = measure and self._real_clock
+        #: ``monitor --workers N``: the aircraft's pipelines in N processes (``shard``, ``worker``)
+        self.pool = ShardPool(self, n, dashboard=dashboard, request_rates=bool(ask),
+                              measure=self._measure) if n > 0 else None
         self.links = [Link(u, self.dispatch, signing_key=signing_key,
                            require_signing=self.require_signing, allow_remote=allow_remote,
-                           clock=clock, admission=self.admission) for u in connect]
+                           clock=clock, admission=self.admission,
+                           on_frame=self.pool.frame if self.pool else None) for u in connect]
         outs = list(config.statustext_out if statustext_out is None else statustext_out)
         self.outputs = [UdpOut(u) for u in outs]
         self.encoder = StatusEncoder(config.source_system, config.source_component, signing_key)
@@ -141,23 +157,18 @@ class Monitor:
         self._running = False
         self._queue_max = queue_max
         self._new_callbacks: list[Callable[[Aircraft], None]] = []
-        self._real_clock = clock is time.time
-        self._measure = measure and self._real_clock
-        ask = config.request_rates if request_rates is None else request_rates
-        self.rates: RateRequester | None = (
+        self.rates: RateRequester | None = (  # sharded: each worker asks for its own aircraft
             RateRequester(self.encoder.mav, config.source_system, self._send_to, self.emit, self.t0)
-            if ask else None)
+            if ask and self.pool is None else None)
 
     # ------------------------------------------------------------------ lifecycle
     def preload(self) -> None:
-        """Load every configured profile (and the default) now: the first load imports the
-        pipelines (seconds), which must not happen while the first packets queue up."""
-        names = {e.profile for e in self.config.aircraft.values()} | {self.config.default_profile}
-        for name in sorted(names):
-            self.router._profile(name)
+        """Load every configured profile now (``housekeeping.preload``)."""
+        preload(self.router, self.config)
 
     async def start(self) -> None:
-        self.preload()
+        if self.pool is None:  # sharded: each worker loads them itself
+            self.preload()
         gc.collect()
         gc.freeze()  # what start-up built (profiles, pipelines, imports) is never scanned again
         self.t0 = self.clock()  # event times count from here
@@ -167,6 +178,8 @@ class Monitor:
             await link.open()
         for out in self.outputs:
             await out.open()
+        if self.pool is not None:
+            self.pool.start()
         self._running = True
         for ac in self.router.aircraft.values():
             self._start_worker(ac)
@@ -191,6 +204,8 @@ class Monitor:
             except (asyncio.CancelledError, Exception):
                 pass
         self._tasks.clear()
+        if self.pool is not None:  # the workers finish their queues: their last alarms go out
+            await self.pool.stop()
         for link in self.links:
             await link.close()
         for out in self.outputs:
@@ -249,12 +264,13 @@ class Monitor:
             lst.append(link)
 
     def _on_new(self, ac: Aircraft) -> None:
+        """A new aircraft: ``ac`` here, or its snapshot from a worker process (sharded)."""
         self.created[ac.sysid] = self.clock()
-        for pa in ac.alarms.values():
-            pa.latch_critical = self.config.latch_critical
         self._take_router_warnings()
-        if self._running:
-            self._start_worker(ac)
+        if self.pool is None:
+            set_latching(ac, self.config)
+            if self._running:
+                self._start_worker(ac)
         for fn in self._new_callbacks:
             fn(ac)
 
@@ -303,6 +319,8 @@ class Monitor:
             await asyncio.sleep(0)  # let the other aircraft and the readers in
 
     def backlog(self) -> int:
+        if self.pool is not None:
+            return self.pool.backlog()
         return sum(q.qsize() for q in self._queues.values())
 
     # ------------------------------------------------------------------ housekeeping
@@ -315,28 +333,11 @@ class Monitor:
                 self.stats.handle_errors += 1
 
     def housekeeping(self, now: float | None = None) -> None:
-        """Link-loss watch and periodic pipeline steps of silent aircraft."""
+        """Link-loss watch and periodic pipeline steps of silent aircraft (``housekeeping.link_watch``)."""
         now = self.clock() if now is None else now
-        t_rel = now - self.t0
-        for ac in list(self.router.aircraft.values()):
-            heard = ac.link.last_heard
-            if heard != heard:
-                heard = self.created.get(ac.sysid, now)
-            q = self._queues.get(ac.sysid)
-            if q is not None and q.qsize():
-                continue  # messages waiting: not silent, the worker is behind
-            silent = now - heard
-            lost = silent > self.config.link_lost_s
-            if lost != (ac.sysid in self.lost):
-                (self.lost.add if lost else self.lost.discard)(ac.sysid)
-                self.emit(ac.link_verdicts([Verdict(
-                    "link_lost", "telemetry", lost, "warning",
-                    f"sys{ac.sysid}: no telemetry for {silent:.1f} s (no fault alarm can be raised while "
-                    "the link is lost)" if lost else f"sys{ac.sysid}: telemetry back",
-                    evidence={"silent_s": round(silent, 2)})], ac.t, t_rel))
-            evs = ac.tick(now, t_rel)
-            if evs:
-                self.emit(evs)
+        if self.pool is None:
+            link_watch(self.router.aircraft.values(), self.lost, self.created, self.config.link_lost_s, now,
+                       now - self.t0, self.emit, lambda sysid: bool((q := self._queues.get(sysid)) and q.qsize()))
         if self.rates is not None:
             self.rates.poll(now)
 
@@ -369,7 +370,8 @@ class Monitor:
     def acknowledge(self, index: int | None = None) -> list[AlarmEntry]:
         """The operator acknowledges alarm ``index`` (1-based as listed) or all
         (``alarm_out.AlarmOutput.acknowledge``)."""
-        return self.out.acknowledge(index, self.t0, self.router.aircraft.get)
+        return self.out.acknowledge(index, self.t0, self.router.aircraft.get,
+                                    self.pool.acknowledge if self.pool is not None else None)
 
     @property
     def log(self) -> DurableAlarmLog | None:

@@ -47,7 +47,9 @@ TCP_RETRY_MAX_S = 10.0  # a tcp link whose server went away is tried again at mo
 
 #: called for every accepted message: (link, sender address, message, receive unix time)
 MessageHandler = Callable[["Link", Address, Any, float], None]
-__all__ = ["Link", "LinkCounters", "MessageHandler"]
+#: instead, for a sharded monitor: (link, sender address, frame bytes, system id, receive unix time)
+FrameHandler = Callable[["Link", Address, bytes, int, float], None]
+__all__ = ["FrameHandler", "Link", "LinkCounters", "MessageHandler"]
 
 
 class Link:
@@ -55,12 +57,15 @@ class Link:
 
     def __init__(self, url: str, on_message: MessageHandler, *, signing_key: bytes | None = None,
                  require_signing: bool = False, allow_remote: bool = False,
-                 clock: Callable[[], float] = time.time, admission: Admission | None = None) -> None:
+                 clock: Callable[[], float] = time.time, admission: Admission | None = None,
+                 on_frame: FrameHandler | None = None) -> None:
         self.url = url
         self.kind, self.host, self.port, self.baud = parse_url(url)
         if self.kind in ("udpin", "tcpin") and not allow_remote and not is_loopback(self.host):
             raise ValueError(f"{url}: listening on a non-loopback address needs --allow-remote")
         self.on_message = on_message
+        #: set (``shard``): accepted frames go out unparsed, the worker processes parse them
+        self.on_frame = on_frame
         self.require_signing = require_signing and signing_key is not None
         self.signing = signing_key is not None
         self.parser = mavlink2.MAVLink(None)
@@ -235,6 +240,17 @@ class Link:
         if not crc_ok(frame, msgid):
             c.bad_crc += 1
             return
+        if self.on_frame is not None:  # sharded: the worker parses it (a payload pymavlink refuses
+            # after a good CRC is counted there, in ``handle_errors``)
+            if signed and self.signature is not None and not self._verified(None, frame, sysid, compid):
+                return
+            if dedup:
+                if recent is None:
+                    recent = self._recent[(sysid, compid)] = RecentPackets()
+                recent.add(key)
+            self._count(sysid, addr)
+            self.on_frame(self, addr, frame, sysid, recv_t)
+            return
         try:
             m = self.parser.decode(bytearray(frame))
         except Exception:  # struct errors and the like from a malformed payload
@@ -273,12 +289,18 @@ class Link:
 
     def _deliver(self, m: Any, addr: Address, recv_t: float) -> None:
         sysid = m.get_srcSystem()
+        self._count(sysid, addr)
+        if self.on_frame is not None:
+            self.on_frame(self, addr, bytes(m.get_msgbuf()), sysid, recv_t)
+        else:
+            self.on_message(self, addr, m, recv_t)
+
+    def _count(self, sysid: int, addr: Address) -> None:
         c = self.counters
         c.messages += 1
         c.by_sysid[sysid] = c.by_sysid.get(sysid, 0) + 1
         if addr is not None:
             self.peers[sysid] = addr
-        self.on_message(self, addr, m, recv_t)
 
     def _accept_parsed(self, m: Any, recv_t: float) -> bool:
         """The checks of ``_frame`` for a message the stream parser already decoded."""
@@ -306,6 +328,8 @@ class Link:
         assert self.signature is not None
         verdict = self.signature.check(buf, sysid, compid)
         if verdict is Verdict.OK:
+            if m is None:  # not parsed here (sharded)
+                return True
             m._signed = True  # pymavlink decoded without the key; the check above is ours
             m._link_id = frame_timestamp(buf)[0]
             return True

@@ -240,6 +240,9 @@ class MonitorConfig:
     latch_critical: bool = param(
         True, doc="a critical alarm stays raised until its condition has cleared and the operator has "
                   "acknowledged it (false: it clears with its condition, as in replay)")
+    workers: int = param(
+        0, doc="worker processes the aircraft are sharded over (system id % workers; `monitor --workers N`); "
+               "0: the pipelines run in the monitor's own process", lo=0, hi=64)
     operator: str = param("", doc="who acknowledges, in the alarm log (empty: the login name)")
     signing_key_file: str = param("", doc="file with the MAVLink 2 signing passphrase (empty: off)")
     require_signing: bool = param(False, doc="drop unsigned / wrongly signed packets")
