@@ -73,7 +73,7 @@ class ShardPool:
         self.request_rates = request_rates
         self.measure = measure
         self.ctx = mp.get_context("forkserver")
-        self.ctx.set_forkserver_preload(["groundfdi.monitor.worker"])
+        self.ctx.set_forkserver_preload(_preload())
         self.workers: list[_Worker] = []
         self._pending: list[list[tuple[bytes, float]]] = [[] for _ in range(n)]
         self._acks: list[list[tuple[Any, ...]]] = [[] for _ in range(n)]
@@ -268,3 +268,14 @@ class ShardPool:
             pairs.frombytes(rep.latency)
             stats.packet_recv.extend(pairs[0::2])
             stats.packet_latency.extend(pairs[1::2])
+
+
+def _preload() -> list[str]:
+    """What multiprocessing's fork server imports once, before it forks the workers: the worker
+    and the built-in pipelines (seconds of imports a worker, or its restart, does not repeat)."""
+    import pkgutil
+
+    from .. import pipelines
+
+    names = [f"{pipelines.__name__}.{m.name}" for m in pkgutil.iter_modules(pipelines.__path__)]
+    return ["groundfdi.monitor.worker", *names]

@@ -37,6 +37,7 @@ from .rate_requests import RateRequester
 from .snapshot import AircraftSnapshot, snapshot
 
 HOUSEKEEPING_S = 0.25  # as the in-process monitor's housekeeping
+COUNTS_S = 0.05  # the message counters go back at most this often when nothing else does
 FRAMES, ACK, STOP = "frames", "ack", "stop"
 
 
@@ -95,6 +96,7 @@ class ShardWorker:
         self._gcs = set(self.router.gcs)
         self._nd: set[int] = set()
         self._latency = array("d")
+        self._sent = -math.inf
         packer = mavlink2.MAVLink(None, srcSystem=cfg.source_system, srcComponent=cfg.source_component)
         self.rates = (RateRequester(packer, cfg.source_system, self._send, self._emit, self.t0)
                       if spec.request_rates else None)
@@ -151,10 +153,13 @@ class ShardWorker:
 
     # ------------------------------------------------------------------ out
     def flush(self) -> None:
+        """Send what the last batch produced; counters alone at most every ``COUNTS_S``."""
         rep = self.report
-        if rep.empty():
+        now = time.monotonic()
+        if rep.empty() and not (rep.processed and now - self._sent >= COUNTS_S):
             return
         self.report = WorkerReport(self.spec.index)
+        self._sent = now
         self.send(rep)
 
     def _emit(self, events: list[Event], recv_t: float | None = None) -> None:
