@@ -18,6 +18,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from flightgen import Flight, write_flight
+from test_dashboard import render
 from test_monitor import free_udp_port, health_only_config, records, with_monitor
 
 from groundfdi.monitor import shard
@@ -68,7 +69,7 @@ def test_sharded_in_process_and_replay_give_the_same_alarms(tmp_path: Path) -> N
     log = write_flight(tmp_path / "two.tlog", Flight(duration=12.0, freeze_airspeed_at=4.0, sysids=(1, 2)))
     recs = records(log)
     one, ev_one = _live(tmp_path, "inproc", recs, workers=0)
-    two, ev_two = _live(tmp_path, "sharded", recs, workers=2)
+    two, ev_two = _live(tmp_path, "sharded", recs, workers=2, dashboard=True)
     assert two.pool is not None and two.pool.dropped == 0 and two.pool.restarts == 0
     assert two.links[0].counters.messages == len(recs) == two.stats.processed
     assert sorted(two.router.aircraft) == [1, 2] and {a.worker for a in two.router.aircraft.values()} == {0, 1}
@@ -82,7 +83,12 @@ def test_sharded_in_process_and_replay_give_the_same_alarms(tmp_path: Path) -> N
             assert [_key(e) for e in a] == [_key(e) for e in b]
             for x, y in zip(a, b, strict=True):
                 assert abs(x["time_boot_s"] - y["time_boot_s"]) <= 1.0 / RATE_HZ + 1e-6
-    # the log holds the same events as the sinks, and the recording every accepted frame
+    # the dashboard draws the workers' snapshots as it draws the aircraft themselves
+    wide, narrow = render(two, 200, 60), render(two, 80, 24)
+    for s in (1, 2):
+        assert f"sys{s} testplane - test {s}" in wide and f"FDI AIRSPEED FAULT sys{s} airspeed FROZEN" in narrow
+    assert "health    frozen_airspeed_s" in wide and "health: frozen_airspeed_s" in narrow and "2 aircraft" in wide
+    # the log holds the same events as the sinks
     assert [_key(e) for e in read_jsonl(tmp_path / "sharded.jsonl")] == [_key(e) for e in ev_two]
     assert all(e["time_boot_s"] <= end for e in ref)
 
