@@ -122,7 +122,7 @@ def test_an_acknowledgement_routed_to_the_worker_releases_a_latched_alarm(tmp_pa
 
 
 def test_a_killed_worker_is_reported_restarted_and_its_aircraft_start_over(tmp_path: Path) -> None:
-    log = write_flight(tmp_path / "two.tlog", Flight(duration=30.0, sysids=(1, 2), gcs_statustext=False))
+    log = write_flight(tmp_path / "two.tlog", Flight(duration=16.0, sysids=(1, 2), gcs_statustext=False))
     recs = records(log)
     cfg = health_only_config(tmp_path)
     warned: list[str] = []
@@ -133,7 +133,7 @@ def test_a_killed_worker_is_reported_restarted_and_its_aircraft_start_over(tmp_p
     async def body() -> None:
         assert mon.pool is not None
         link = mon.links[0]
-        stream = asyncio.create_task(UdpStreamer(recs, ("127.0.0.1", link.local_address[1]), speed=4.0).run())
+        stream = asyncio.create_task(UdpStreamer(recs, ("127.0.0.1", link.local_address[1]), speed=8.0).run())
         await _until(lambda: {1, 2} <= set(mon.router.aircraft), "both aircraft")
         victim = mon.pool.workers[1]  # owns sys1
         seen["pid"] = victim.proc.pid
@@ -159,26 +159,31 @@ def test_a_killed_worker_is_reported_restarted_and_its_aircraft_start_over(tmp_p
 
 
 def test_a_worker_that_falls_behind_drops_and_counts(tmp_path: Path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
-    monkeypatch.setattr(shard, "QUEUE_BATCHES", 4)
-    log = write_flight(tmp_path / "one.tlog", Flight(duration=2.0, gcs_statustext=False))
-    recs = records(log)[:20]
+    monkeypatch.setattr(shard, "WRITE_BUFFER_MAX", 0)  # nothing waits beyond what the pipe holds
+    monkeypatch.setattr(shard, "PIPE_BYTES", 4096)
+    log = write_flight(tmp_path / "one.tlog", Flight(duration=20.0, gcs_statustext=False))
+    recs = records(log)
     mon = Monitor(health_only_config(tmp_path), ["udpin:127.0.0.1:0"], [], None, workers=1, fsync=False)
+    seen: dict = {}
 
     async def body() -> None:
         assert mon.pool is not None
         w = mon.pool.workers[0]
         os.kill(w.proc.pid, signal.SIGSTOP)  # a worker that takes nothing
         try:
-            for t, b in recs:  # one batch per frame, by hand
+            for t, b in recs:  # one message per frame, by hand
                 mon.links[0].feed_datagram(b, ("127.0.0.1", 9), t)
                 mon.pool.flush()
-            assert mon.pool.dropped == len(recs) - 4
+            seen["dropped"] = mon.pool.dropped
+            seen["buffered"] = w.out.get_write_buffer_size()
         finally:
             os.kill(w.proc.pid, signal.SIGCONT)
-        await _until(lambda: mon.stats.processed == 4, "the 4 batches queued")
+        await _until(lambda: mon.stats.processed + mon.pool.dropped == len(recs), "what was not dropped")
 
     asyncio.run(with_monitor(mon, body))
-    assert mon.links[0].counters.messages == len(recs) and mon.pool.dropped == len(recs) - 4
+    # the pipe filled, the rest was dropped and counted; what got through was handled, nothing else lost
+    assert 0 < seen["dropped"] < len(recs) and seen["buffered"] > 0
+    assert mon.links[0].counters.messages == len(recs) and mon.stats.processed == len(recs) - seen["dropped"]
 
 
 def _marked(token: str) -> list[int]:

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 from ..alarms import CONDITION_CLEARED
@@ -101,6 +101,14 @@ class AlarmBoard:
         if e.acknowledged:
             self._retire(e)
         return e
+
+    def copy(self) -> AlarmBoard:
+        """A copy the loop does not change (the sharded monitor draws it in a thread)."""
+        c = AlarmBoard(self.history.maxlen or 0, self.recent.maxlen or 0)
+        c.entries = {k: replace(e) for k, e in self.entries.items()}
+        c.history.extend(self.history)
+        c.recent.extend(self.recent)
+        return c
 
     def acknowledge(self, index: int | None, unix: float) -> list[AlarmEntry]:
         """Acknowledge one listed alarm (1-based, as shown) or all (``None``).

@@ -179,7 +179,7 @@ class Monitor:
         for out in self.outputs:
             await out.open()
         if self.pool is not None:
-            self.pool.start()
+            await self.pool.start()
         self._running = True
         for ac in self.router.aircraft.values():
             self._start_worker(ac)

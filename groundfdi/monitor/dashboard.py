@@ -41,6 +41,7 @@ from rich.text import Text
 from ..sinks import headline
 from .board import AlarmEntry
 from .render_budget import RenderBudget
+from .snapshot import MonitorView
 from .views import STYLE_ALARM, STYLE_LOST, AircraftView, fmt_clock, fmt_estimate
 
 BELL_EVERY_S = 3.0
@@ -310,6 +311,7 @@ async def run_dashboard(mon: Any, stop: asyncio.Event, duration: float | None = 
     end = None if duration is None else loop.time() + duration
     dash = Dashboard(mon)
     budget = RenderBudget()
+    sharded = getattr(mon, "pool", None) is not None
     last_bell = -math.inf
     with cbreak_stdin() as tty, Live(dash, console=console, auto_refresh=False, screen=True,
                                       redirect_stdout=True, redirect_stderr=True) as live:
@@ -321,13 +323,17 @@ async def run_dashboard(mon: Any, stop: asyncio.Event, duration: float | None = 
                     data = os.read(fd, 64).decode("utf-8", "replace")  # unbuffered: no key waits
                     for key in data:
                         handle_key(mon, key, stop)
-                    if data:
+                    if data and not sharded:
                         budget.draw(live, dash)
 
             loop.add_reader(fd, on_key)
         try:
             while not stop.is_set() and (end is None or loop.time() < end):
-                wait = budget.frame(live, dash, behind=mon.backlog() > 0 or any(l.burst for l in mon.links))
+                behind = mon.backlog() > 0 or any(l.burst for l in mon.links)
+                if sharded:  # a copy drawn in a thread: the loop goes on forwarding packets meanwhile
+                    wait = await asyncio.to_thread(budget.frame, live, Dashboard(MonitorView.of(mon)), behind)
+                else:
+                    wait = budget.frame(live, dash, behind=behind)
                 if mon.board.ringing and loop.time() - last_bell >= BELL_EVERY_S:
                     console.bell()
                     last_bell = loop.time()

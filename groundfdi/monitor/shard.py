@@ -5,10 +5,13 @@ verification (``links``, ``ingest``), the recording of accepted frames, the alar
 first, board, console, STATUSTEXT: ``alarm_out``), our HEARTBEAT and the dashboard. Every
 accepted frame goes, unparsed, with its receive time, to the worker that owns its system id
 (``sysid % N``): frames are collected while a reader handles its batch of datagrams and handed
-over when the batch is done (one ``multiprocessing.Queue`` item per worker and batch, at most
-``BATCH_MAX`` frames). Each worker's queue is bounded (``QUEUE_BATCHES`` items): a worker that
-falls behind loses the newest batches, counted in ``ShardPool.dropped``, and the ingest never
-blocks on it nor grows.
+over when the batch is done, pickled, at most ``BATCH_MAX`` frames a message, on a
+``multiprocessing.Pipe`` per worker that the loop writes itself (an asyncio write transport, in
+``multiprocessing.Connection``'s framing: no feeder thread, no lock; measured cheaper than a
+``multiprocessing.Queue``, whose feeder thread cost a lock hand-over per batch). What a worker has
+not read yet waits in its pipe (1 MB asked of the kernel) and then in the transport's buffer; past
+``WRITE_BUFFER_MAX`` bytes a worker that fell behind loses the newest frames, counted in
+``ShardPool.dropped``: the ingest never blocks on it nor grows without bound.
 
 What comes back (``worker.WorkerReport``, over a pipe read by the loop) is applied in the order
 each worker sent it: new aircraft and the router's warnings, what the routers learnt (ground
@@ -28,9 +31,12 @@ frames, takes its last report, and joins it (terminate, then kill, if it does no
 from __future__ import annotations
 
 import asyncio
+import contextlib
+import fcntl
 import math
 import multiprocessing as mp
-import queue
+import pickle
+import struct
 import time
 from array import array
 from dataclasses import dataclass
@@ -43,10 +49,14 @@ from .board import AlarmEntry
 from .render_budget import REFRESH_S
 from .worker import ACK, FRAMES, STOP, WorkerReport, WorkerSpec, worker_main
 
-BATCH_MAX = 256  # frames per queue item
-QUEUE_BATCHES = 512  # queue items waiting per worker before new batches are dropped (and counted)
+BATCH_MAX = 256  # frames per message to a worker
+#: bytes waiting for a worker (its pipe full) beyond which new frames are dropped (and counted):
+#: about 4 s of 50 aircraft at 50 Hz
+WRITE_BUFFER_MAX = 16 << 20
+PIPE_BYTES = 1 << 20  # the kernel pipe to each worker (Linux's default pipe-max-size)
+_LENGTH = struct.Struct("!i")
 HEADLESS_SNAPSHOT_S = 1.0  # snapshots headless (link-lost state, the summary); the dashboard's: REFRESH_S
-STOP_S = 10.0  # how long a worker has to finish its queue at stop before it is terminated
+STOP_S = 10.0  # how long a worker has to finish what it was sent, at stop, before it is terminated
 RESTARTED = "worker_restarted"
 RESTARTS_MAX, RESTART_WINDOW_S = 3, 30.0  # a worker that ends more often than this is not restarted
 
@@ -58,6 +68,7 @@ class _Worker:
     inq: Any
     conn: Any
     fd: int
+    out: Any = None  # the asyncio write transport of ``inq`` (None until connected)
     reading: bool = True
     cpu_s: float = 0.0
     processed: int = 0
@@ -76,31 +87,41 @@ class ShardPool:
         self.ctx.set_forkserver_preload(_preload())
         self.workers: list[_Worker] = []
         self._pending: list[list[tuple[bytes, float]]] = [[] for _ in range(n)]
-        self._acks: list[list[tuple[Any, ...]]] = [[] for _ in range(n)]
         self._scheduled = False
         self._parser = mavlink2.MAVLink(None)
         self.stopping = False
-        self.dropped = 0  # frames lost because a worker's queue was full
+        self.dropped = 0  # frames lost because a worker fell WRITE_BUFFER_MAX bytes behind
         self.restarts = 0
         self.cpu_s = 0.0  # process time of workers that ended (restarted or stopped)
         self._ends: dict[int, list[float]] = {}  # worker -> when it ended, recently
         self.given_up: set[int] = set()  # workers that kept ending, not restarted
+        self._tasks: set[asyncio.Future[Any]] = set()
 
     # ------------------------------------------------------------------ processes
-    def start(self) -> None:
+    async def start(self) -> None:
         self.workers = [self._spawn(i) for i in range(self.n)]
+        for w in self.workers:
+            await self._connect(w)
+
+    async def _connect(self, w: _Worker) -> None:
+        """The loop writes the worker's pipe itself (no feeder thread): whole messages in
+        ``multiprocessing.Connection``'s framing, buffered by the transport while the pipe is full."""
+        with contextlib.suppress(OSError):  # room for a burst in the kernel (Linux: F_SETPIPE_SZ)
+            fcntl.fcntl(w.inq.fileno(), getattr(fcntl, "F_SETPIPE_SZ", 1031), PIPE_BYTES)
+        w.out, _ = await asyncio.get_running_loop().connect_write_pipe(asyncio.Protocol, w.inq)
 
     def _spawn(self, i: int) -> _Worker:
         mon = self.mon
-        inq = self.ctx.Queue(QUEUE_BATCHES)
+        frames_in, inq = self.ctx.Pipe(duplex=False)
         reader, writer = self.ctx.Pipe(duplex=False)
         spec = WorkerSpec(i, self.n, mon.config, mon.t0, REFRESH_S if self.dashboard else HEADLESS_SNAPSHOT_S,
                           self.dashboard, self.request_rates, self.measure,
                           sorted(mon.router.gcs), dict(mon.router.not_diagnosed))
-        proc = self.ctx.Process(target=worker_main, args=(spec, inq, writer), name=f"groundfdi-worker-{i}",
+        proc = self.ctx.Process(target=worker_main, args=(spec, frames_in, writer), name=f"groundfdi-worker-{i}",
                                 daemon=True)
         proc.start()
         writer.close()
+        frames_in.close()
         w = _Worker(i, proc, inq, reader, reader.fileno())
         loop = asyncio.get_running_loop()
         loop.add_reader(w.fd, self._read, w)
@@ -112,10 +133,7 @@ class ShardPool:
         self.flush()
         running = [w for i, w in enumerate(self.workers) if i not in self.given_up]
         for w in running:
-            try:
-                w.inq.put((STOP,), timeout=2.0)
-            except queue.Full:
-                w.proc.terminate()
+            self._send(w, (STOP,))
         loop = asyncio.get_running_loop()
         end = loop.time() + STOP_S
         while any(w.proc.is_alive() for w in running) and loop.time() < end:
@@ -139,8 +157,11 @@ class ShardPool:
         self.cpu_s += w.cpu_s
         w.cpu_s = 0.0
         w.conn.close()
-        w.inq.cancel_join_thread()  # frames still queued to a dead worker are not waited for
-        w.inq.close()
+        if w.out is not None:
+            if not w.out.is_closing():  # (closed already when the worker's end went first)
+                w.out.abort()  # frames still buffered for a dead worker are dropped (and closes the pipe)
+        else:
+            w.inq.close()
 
     def _exited(self, w: _Worker) -> None:
         if w.proc.is_alive():
@@ -173,7 +194,9 @@ class ShardPool:
             mon._print_warning(line)
             self.given_up.add(w.index)
             return
-        self.workers[w.index] = self._spawn(w.index)
+        self.workers[w.index] = nw = self._spawn(w.index)
+        self._tasks.add(t := asyncio.ensure_future(self._connect(nw)))
+        t.add_done_callback(self._tasks.discard)
 
     # ------------------------------------------------------------------ frames in
     def frame(self, link: Any, addr: Any, frame: bytes, sysid: int, recv_t: float) -> None:
@@ -189,34 +212,29 @@ class ShardPool:
             asyncio.get_running_loop().call_soon(self.flush)
 
     def flush(self) -> None:
-        """Hand each worker its frames of the batch just read (and the acknowledgements)."""
+        """Hand each worker its frames of the batch just read, ``BATCH_MAX`` a message; a worker
+        whose pipe and write buffer hold ``WRITE_BUFFER_MAX`` bytes already loses them (counted)."""
         self._scheduled = False
         for i, w in enumerate(self.workers):
-            if i in self.given_up:
-                self._pending[i] = []
-                continue
-            acks = self._acks[i]
-            while acks:
-                try:
-                    w.inq.put_nowait(acks[0])
-                except queue.Full:
-                    break  # tried again with the next batch
-                acks.pop(0)
             batch = self._pending[i]
             if not batch:
                 continue
             self._pending[i] = []
+            if i in self.given_up or w.out is None or w.out.get_write_buffer_size() > WRITE_BUFFER_MAX:
+                self.dropped += len(batch)
+                continue
             for k in range(0, len(batch), BATCH_MAX):
-                part = batch[k:k + BATCH_MAX]
-                try:
-                    w.inq.put_nowait((FRAMES, part))
-                except queue.Full:
-                    self.dropped += len(part)
+                self._send(w, (FRAMES, batch[k:k + BATCH_MAX]))
+
+    def _send(self, w: _Worker, item: tuple[Any, ...]) -> None:
+        if w.out is None or w.out.is_closing():
+            return
+        data = pickle.dumps(item, pickle.HIGHEST_PROTOCOL)
+        w.out.write(_LENGTH.pack(len(data)) + data)  # multiprocessing.Connection's framing
 
     def acknowledge(self, e: AlarmEntry, t_rel: float) -> None:
         """Route the operator's acknowledgement to the worker that owns the aircraft."""
-        self._acks[e.sysid % self.n].append((ACK, e.sysid, e.pipeline, e.fault, e.sensor, t_rel))
-        self.flush()
+        self._send(self.workers[e.sysid % self.n], (ACK, e.sysid, e.pipeline, e.fault, e.sensor, t_rel))
 
     def backlog(self) -> int:
         """Frames read but not yet handed to a worker (the ingest's own lag)."""

@@ -101,3 +101,30 @@ def _plain(v: Any) -> Any:
         return float(v)
     except (TypeError, ValueError):
         return v
+
+
+@dataclass
+class _Aircraft:
+    aircraft: dict[int, AircraftSnapshot]
+
+
+@dataclass
+class MonitorView:
+    """What the dashboard reads of a sharded monitor, copied in the loop (the board, the aircraft's
+    snapshots, the warnings, the link-lost set), so a thread can draw it while the loop goes on
+    forwarding packets; the snapshots themselves are never changed once received."""
+
+    config: Any
+    clock: Any
+    t0: float
+    links: list[Any]
+    warnings: list[str]
+    lost: set[int]
+    board: Any
+    router: _Aircraft
+    rates: Any = None
+
+    @classmethod
+    def of(cls, mon: Any) -> MonitorView:
+        return cls(mon.config, mon.clock, mon.t0, list(mon.links), list(mon.warnings[-1:]), set(mon.lost),
+                   mon.board.copy(), _Aircraft(dict(mon.router.aircraft)))

@@ -19,7 +19,6 @@ refresh rate a compact ``snapshot.AircraftSnapshot`` per aircraft and its counte
 from __future__ import annotations
 
 import math
-import queue
 import signal
 import time
 from array import array
@@ -191,10 +190,7 @@ class ShardWorker:
         now = time.time()
         next_hk, next_snap = now + HOUSEKEEPING_S, now
         while True:
-            try:
-                item = inq.get(timeout=max(0.0, min(next_hk, next_snap) - time.time()))
-            except queue.Empty:
-                item = None
+            item = inq.recv() if inq.poll(max(0.0, min(next_hk, next_snap) - time.time())) else None
             if item is not None:
                 if item[0] == FRAMES:
                     self.frames(item[1])
@@ -206,7 +202,7 @@ class ShardWorker:
                     return
             now = time.time()
             if now >= next_hk:
-                self.housekeeping(now, behind=not inq.empty())
+                self.housekeeping(now, behind=inq.poll())
                 self._learnt()
                 next_hk = now + HOUSEKEEPING_S
             if now >= next_snap:
@@ -216,7 +212,8 @@ class ShardWorker:
 
 
 def worker_main(spec: WorkerSpec, inq: Any, conn: Any) -> None:
-    """The worker process's entry point (``shard.ShardPool`` starts it)."""
+    """The worker process's entry point (``shard.ShardPool`` starts it): ``inq`` the pipe of
+    frames and acknowledgements from the ingest, ``conn`` the pipe of reports back."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the ingest's: it stops the workers
     try:
         ShardWorker(spec, conn.send).run(inq)
