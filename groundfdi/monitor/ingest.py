@@ -36,7 +36,9 @@ STRANGER_SAMPLE_S = 1.0
 _V2_HEADER = 10  # magic, len, incompat, compat, seq, sysid, compid, msgid (3)
 _V1_HEADER = 6  # magic, len, seq, sysid, compid, msgid
 KNOWN_MSGIDS = frozenset(mavlink2.mavlink_map)
-_KNOWN = np.array(sorted(KNOWN_MSGIDS), dtype=np.int64)
+#: message id -> known, as a table (``prefilter``: a lookup per datagram, cheaper than ``np.isin``'s sort)
+_KNOWN = np.zeros(max(KNOWN_MSGIDS) + 2, dtype=bool)
+_KNOWN[sorted(KNOWN_MSGIDS)] = True
 _CRC_EXTRA = {k: v.crc_extra for k, v in mavlink2.mavlink_map.items()}
 
 #: the drop classes in the order they are checked, with the short names shown on screen
@@ -183,5 +185,6 @@ def prefilter(heads: np.ndarray, lens: np.ndarray, admission: Admission | None
     sysid = np.where(v2, heads[:, 5], heads[:, 3])
     h = heads.astype(np.int64)
     msgid = np.where(v2, h[:, 7] | h[:, 8] << 8 | h[:, 9] << 16, h[:, 5])
-    foreign = framed & (flen == lens) & ~admitted[sysid] & (decided[sysid] | ~np.isin(msgid, _KNOWN))
+    known = _KNOWN[np.minimum(msgid, len(_KNOWN) - 1)]
+    foreign = framed & (flen == lens) & ~admitted[sysid] & (decided[sysid] | ~known)
     return np.flatnonzero(framed & ~foreign), junk, int(np.count_nonzero(foreign))

@@ -5,7 +5,7 @@ verification (``links``, ``ingest``), the recording of accepted frames, the alar
 first, board, console, STATUSTEXT: ``alarm_out``), our HEARTBEAT and the dashboard. Every
 accepted frame goes, unparsed, with its receive time, to the worker that owns its system id
 (``sysid % N``): frames are collected while a reader handles its batch of datagrams and handed
-over when the batch is done, pickled, at most ``BATCH_MAX`` frames a message, on a
+over ``COALESCE_S`` after the first of them, pickled, at most ``BATCH_MAX`` frames a message, on a
 ``multiprocessing.Pipe`` per worker that the loop writes itself (an asyncio write transport, in
 ``multiprocessing.Connection``'s framing: no feeder thread, no lock; measured cheaper than a
 ``multiprocessing.Queue``, whose feeder thread cost a lock hand-over per batch). What a worker has
@@ -50,6 +50,9 @@ from .render_budget import REFRESH_S
 from .worker import ACK, FRAMES, STOP, WorkerReport, WorkerSpec, worker_main
 
 BATCH_MAX = 256  # frames per message to a worker
+#: frames read within this long go to a worker in one message: each write wakes the worker (a
+#: context switch on a busy machine), so a few ms of frames per write, not each reader wake-up
+COALESCE_S = 0.002
 #: bytes waiting for a worker (its pipe full) beyond which new frames are dropped (and counted):
 #: about 4 s of 50 aircraft at 50 Hz
 WRITE_BUFFER_MAX = 16 << 20
@@ -209,7 +212,7 @@ class ShardPool:
         self._pending[sysid % self.n].append((frame, recv_t))
         if not self._scheduled:
             self._scheduled = True
-            asyncio.get_running_loop().call_soon(self.flush)
+            asyncio.get_running_loop().call_later(COALESCE_S, self.flush)
 
     def flush(self) -> None:
         """Hand each worker its frames of the batch just read, ``BATCH_MAX`` a message; a worker
