@@ -3,7 +3,9 @@
 ``Dashboard(monitor)`` is a rich renderable that reads the monitor's state
 when it is rendered; ``run_dashboard`` shows it in a full-screen ``Live``
 refreshed from the asyncio loop itself (``auto_refresh=False``: no second
-thread ever reads state the loop is changing) and reads single keys:
+thread ever reads state the loop is changing; a sharded monitor's frame is
+drawn in a thread from a copy the loop made, ``snapshot.MonitorView``, so the
+loop goes on forwarding packets meanwhile) and reads single keys:
 
 - ``a``: acknowledge every listed alarm (silences the bell; logged);
 - ``1``-``9``: acknowledge that alarm of the list;
