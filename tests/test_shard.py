@@ -18,12 +18,16 @@ from dataclasses import replace
 from pathlib import Path
 
 from flightgen import Flight, write_flight
+from sim_autopilot import SimAutopilot
 from test_dashboard import render
 from test_monitor import free_udp_port, health_only_config, records, with_monitor
 
 from groundfdi.monitor import shard
 from groundfdi.monitor.daemon import Monitor
 from groundfdi.monitor.demo import UdpStreamer
+from groundfdi.monitor.rate_requests import MARGIN
+from groundfdi.pipelines.airspeed import AirspeedPipeline
+from groundfdi.profile import MonitorConfig
 from groundfdi.replay import replay
 from groundfdi.sinks import read_jsonl
 
@@ -227,3 +231,24 @@ def test_no_worker_outlives_the_monitor_after_ctrl_c(tmp_path: Path) -> None:
         time.sleep(0.05)
     assert _marked(token) == []
     assert "stopped:" in out and "Traceback" not in out
+
+
+def test_rate_requests_from_a_worker_reach_the_autopilot() -> None:
+    port = free_udp_port()
+    mon = Monitor(MonitorConfig(), [f"udpin:127.0.0.1:{port}"], [], "", request_rates=True, workers=1, fsync=False)
+    ap = SimAutopilot(port, "interval", 6.0)
+
+    async def body() -> None:
+        ap.start()
+        while ap.is_alive():
+            await asyncio.sleep(0.05)
+
+    try:
+        asyncio.run(with_monitor(mon, body))
+    finally:
+        ap.stop()
+        ap.join(5)
+    # asked by the worker's requester, sent by the ingest, answered (the second asked after the first's ack)
+    ask = AirspeedPipeline.min_rates_hz["groundspeed"] * MARGIN
+    assert [w for _, w in ap.requests] == [f"interval GPS_RAW_INT {ask:.3g}", "interval VFR_HUD 10"]
+    assert mon.rates is None and mon.links[0].counters.sent > 0
