@@ -3,7 +3,8 @@
 The same alarms as the in-process monitor and as replay of the recorded flight; an
 acknowledgement routed to the worker that owns the aircraft releases its latched alarm; a killed
 worker is reported and restarted, its aircraft starting over; a worker that falls behind drops
-and counts; no process is left behind after a stop."""
+and counts; rate requests asked by a worker reach the autopilot; no process is left behind after
+a stop."""
 
 from __future__ import annotations
 
