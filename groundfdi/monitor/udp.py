@@ -97,14 +97,18 @@ class _UdpSocket:
         lens = r.lengths(k)
         now = link.clock()
         ts = r.times(k, now).tolist() if self.kernel_ts else None
-        idx, junk, foreign = prefilter(r.bytes2d[:k, :10], lens, link.admission)
         c = link.counters
-        c.datagrams += k - len(idx)
-        c.bytes += int(lens.sum() - lens[idx].sum())
-        c.junk += junk
-        c.foreign += foreign
+        if k > BURST:  # the header checks on the batch at once (a flood); a few go one by one
+            idx, junk, foreign = prefilter(r.bytes2d[:k, :10], lens, link.admission)
+            c.datagrams += k - len(idx)
+            c.bytes += int(lens.sum() - lens[idx].sum())
+            c.junk += junk
+            c.foreign += foreign
+            todo = idx.tolist()
+        else:  # (numpy's fixed cost per call is more than the same checks in feed_datagram)
+            todo = list(range(k))
         n = lens.tolist()
-        for i in idx.tolist():
+        for i in todo:
             try:
                 link.feed_datagram(r.datagram(i, n[i]), r.address(i), ts[i] if ts is not None else now)
             except Exception:  # a bug downstream must not stop the link reading
