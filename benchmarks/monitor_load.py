@@ -1,6 +1,7 @@
-"""Live monitor load: N simulated aircraft at 50 Hz, all their pipelines, one core.
+"""Live monitor load: N simulated aircraft at 50 Hz, all their pipelines, in one process or sharded.
 
-    python benchmarks/monitor_load.py [--n 5,10,20,30] [--duration 40] [--update-docs]
+    python benchmarks/monitor_load.py [--n 5,10,20,30] [--workers 0,1,2] [--dashboard] [--profile]
+                                      [--duration 40] [--update-docs]
 
 The fleet cycles through the three airframes of ``configs/``: sys 1, 4, 7 ...
 ``banshee`` (health + airspeed), sys 2, 5, ... ``citation`` (health + airdata),
@@ -10,22 +11,31 @@ VFR_HUD at 50 Hz; air-data: every 100 Hz message at 50 Hz; Vireo:
 ATTITUDE/SERVO_OUTPUT_RAW at 46 Hz, a divisor of its 92 Hz controller), with
 its fault after ``fault_at`` s; each aircraft gets its own system id and a
 random start phase. A separate process streams the merged records in real time
-over loopback UDP into the monitor, which runs in this process on one asyncio
-thread (one core at most; ``--pin`` also pins it to one core and the sender to
-the other, which on a machine shared with other work measures that work).
+over loopback UDP into the monitor, which runs in this process: on one asyncio
+thread (``--workers 0``, the baseline) or as the ingest of ``--workers N`` worker
+processes (``monitor --workers N``), each mode measured in the same run.
+``--dashboard`` draws the real rich dashboard (``run_dashboard``, a full-screen
+``Live``) into an off-screen 200x60 terminal during every trial. ``--pin`` pins
+the in-process monitor to one core and the sender to the other.
 
-Measured per N, from the kernel's receive time stamp of every datagram:
+Measured per mode and N, from the kernel's receive time stamp of every datagram:
 
-- packet latency (received -> handled by its aircraft's pipelines), p50/p99/max;
-- STATUSTEXT latency (received -> alarm sent; it includes the JSONL fsync);
-- backlog: datagrams lost in the socket (sent - received), the largest
-  queue, and whether the latency grows (p50 of the last fifth of the run vs
-  the first fifth);
-- CPU: the monitor's process time per message, beside ``replay`` of the same
-  messages in the same run (the baseline: the pipelines with no I/O).
+- packet latency (received -> handled by its aircraft's pipelines, in its worker
+  when sharded), p50/p99/max;
+- STATUSTEXT latency (received -> alarm sent by the ingest: through the worker and back);
+- backlog: datagrams lost in the socket (sent - received), frames dropped by a
+  queue (in-process: an aircraft's; sharded: a worker that fell behind), and
+  whether the latency grows (p50 of the last fifth of the run vs the first fifth);
+- CPU: process time per message of the ingest (this process) and of the workers,
+  beside ``replay`` of the same messages (the pipelines with no I/O);
+- memory: RSS of the ingest and the workers at the end, and its growth over the
+  last three quarters of the run; the load average per trial (the machine is shared).
 
-N passes with no loss, no growing latency and p99 latency <= 50 ms.
-Memory per aircraft: (RSS with N aircraft - RSS with one) / (N - 1).
+N passes with no loss, none dropped, every message handled, no growing latency and
+p99 latencies <= 50 ms; each mode stops at its first N that misses. ``--profile``
+also runs the worker's code path on 10 s of the largest fleet in this process under
+cProfile: the shares of the parse, the aircraft's own work and the pipeline steps,
+and the pickling cost of the IPC.
 """
 
 from __future__ import annotations
