@@ -349,7 +349,8 @@ def main() -> int:
                 if not r["passed"]:
                     break  # larger fleets of this mode only miss more
         replay_us = replay_cost(fleets[ns[0]], ns[0])
-        shares = worker_shares(fleets[ns[-1]], ns[-1], 10.0) if a.profile else None
+        big = max(fleets)
+        shares = worker_shares(fleets[big], big, 10.0) if a.profile else None
     lines = [
         f"{platform.processor() or platform.machine()}, Python {platform.python_version()}, 2 cores shared with "
         f"other work: load average {load0:.1f} at the start, {os.getloadavg()[0]:.1f} at the end (1-minute, per "
@@ -392,7 +393,7 @@ def main() -> int:
               "kernel's receive time stamp to the message handled by its aircraft (in the worker when sharded) "
               "and to the STATUSTEXT sent (through the workers and back)."]
     if shares:
-        lines += ["", f"Profile of the worker's code path on 10 s of the {ns[-1]}-aircraft fleet, in one process "
+        lines += ["", f"Profile of the worker's code path on 10 s of the {big}-aircraft fleet, in one process "
                   f"(`--profile`): {shares['us_per_msg']:.0f} µs/msg; of it the parse (pymavlink's decode) "
                   f"{shares['parse']:.0%}, the aircraft's own bookkeeping (clock, signals, duplicates) "
                   f"{shares['aircraft']:.0%}, the pipeline steps {shares['pipelines']:.0%}; the IPC, one pickle "

@@ -47,6 +47,11 @@ from .snapshot import MonitorView
 from .views import STYLE_ALARM, STYLE_LOST, AircraftView, fmt_clock, fmt_estimate
 
 BELL_EVERY_S = 3.0
+PANEL_MIN_LINES = 9  # an aircraft panel's fewest lines: borders, link (3), status, a signal, a test
+TABLE_ROW_MIN_LINES = 2  # an aircraft's fewest lines in the table: its id and its status
+#: the interpreter's thread switch interval while a sharded monitor's frame is drawn in a thread: the
+#: loop waits at most this long for the interpreter at each system call it makes meanwhile (5 ms default)
+DRAW_SWITCH_S = 0.0005
 STYLE_CLEARED = "bold black on yellow"
 
 
@@ -83,15 +88,22 @@ class Dashboard:
         alarm_rows = min(max(n_alarms, 1), 5) + 1  # the alarm list keeps room for 5 rows and its header
         budget = max(1, height - fixed - alarm_rows)
         # the richest aircraft view that fits: panels, a table, one line each (cut if need be)
+        # (a layout that cannot fit, from the fewest lines it takes, is not rendered to find out: with
+        # many aircraft that measuring was most of a frame's cost)
         body: Any = None
+        per_row = max(1, min(len(views), width // 66))
+        if detailed and -(-len(views) // per_row) * PANEL_MIN_LINES > budget:
+            detailed = False
         if detailed:
             body = self._aircraft_panels(views, width)
             if lines(body) > budget:
                 body, detailed = None, False
-        if body is None:
+        if body is None and TABLE_ROW_MIN_LINES * len(views) <= budget:
             body = self._aircraft_table(views)
             if lines(body) > budget:
-                body = self._aircraft_lines(views, budget)
+                body = None
+        if body is None:
+            body = self._aircraft_lines(views, budget)
         left = max(2, height - fixed - lines(body))
         if detailed:
             alarms = self._alarm_table(left // 2 + 2 if mon.board.recent else left, width)
@@ -314,6 +326,9 @@ async def run_dashboard(mon: Any, stop: asyncio.Event, duration: float | None = 
     dash = Dashboard(mon)
     budget = RenderBudget()
     sharded = getattr(mon, "pool", None) is not None
+    switch = sys.getswitchinterval()
+    if sharded:
+        sys.setswitchinterval(DRAW_SWITCH_S)
     last_bell = -math.inf
     with cbreak_stdin() as tty, Live(dash, console=console, auto_refresh=False, screen=True,
                                       redirect_stdout=True, redirect_stderr=True) as live:
@@ -342,6 +357,7 @@ async def run_dashboard(mon: Any, stop: asyncio.Event, duration: float | None = 
                 with contextlib.suppress(TimeoutError):
                     await asyncio.wait_for(stop.wait(), wait)
         finally:
+            sys.setswitchinterval(switch)
             mon.stats.frames = budget.stats
             if tty:
                 loop.remove_reader(sys.stdin.fileno())
