@@ -126,6 +126,8 @@ class ShardPool:
         writer.close()
         frames_in.close()
         w = _Worker(i, proc, inq, reader, reader.fileno())
+        with contextlib.suppress(OSError):  # a worker never waits on a report while the loop is busy
+            fcntl.fcntl(w.fd, getattr(fcntl, "F_SETPIPE_SZ", 1031), PIPE_BYTES)
         loop = asyncio.get_running_loop()
         loop.add_reader(w.fd, self._read, w)
         loop.add_reader(proc.sentinel, self._exited, w)
