@@ -139,8 +139,7 @@ class Monitor:
         self.outputs = [UdpOut(u) for u in outs]
         self.encoder = StatusEncoder(config.source_system, config.source_component, signing_key)
         path = alarm_log if alarm_log is not None else config.alarm_log
-        #: the .tlog of every packet the links accepted, at its reception time (``record``)
-        self.recorder = TlogRecorder(record) if record else None
+        self.recorder = TlogRecorder(record) if record else None  # every packet accepted (``record``)
         self.board = AlarmBoard()
         self.sinks = list(sinks)
         self.stats = MonitorStats()
@@ -162,8 +161,7 @@ class Monitor:
             if ask and self.pool is None else None)
 
     # ------------------------------------------------------------------ lifecycle
-    def preload(self) -> None:
-        """Load every configured profile now (``housekeeping.preload``)."""
+    def preload(self) -> None:  # every configured profile loaded now (``housekeeping.preload``)
         preload(self.router, self.config)
 
     async def start(self) -> None:
