@@ -25,13 +25,14 @@ def two_frozen(tmp_path_factory: pytest.TempPathFactory) -> Path:
                         Flight(duration=14.0, freeze_airspeed_at=4.0, sysids=(1, 42), gcs_statustext=False))
 
 
-def run_live(cfg: MonitorConfig, log: Path, recs: list[tuple[float, bytes]]) -> tuple[Monitor, list[tuple]]:
-    """Stream ``recs`` into a Monitor on loopback; (the monitor, every STATUSTEXT it sent to the
-    ground station and back on the aircraft's link)."""
+def run_live(cfg: MonitorConfig, log: Path, recs: list[tuple[float, bytes]],
+             workers: int = 0) -> tuple[Monitor, list[tuple]]:
+    """Stream ``recs`` into a Monitor on loopback (``workers``: sharded); (the monitor, every
+    STATUSTEXT it sent to the ground station and back on the aircraft's link)."""
     gcs = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     gcs.bind(("127.0.0.1", 0))
     gcs.settimeout(0.05)
-    mon = Monitor(cfg, ["udpin:127.0.0.1:0"], [f"udpout:127.0.0.1:{gcs.getsockname()[1]}"], log)
+    mon = Monitor(cfg, ["udpin:127.0.0.1:0"], [f"udpout:127.0.0.1:{gcs.getsockname()[1]}"], log, workers=workers)
     sim: dict[str, UdpStreamer] = {}
 
     async def body() -> None:
@@ -53,10 +54,12 @@ def named_sys1(tmp_path: Path, **kw: object) -> MonitorConfig:
     return MonitorConfig(**{**cfg.__dict__, "aircraft": {"1": AircraftEntry(cfg.aircraft["1"].profile, "test 1")}})
 
 
-def test_a_stranger_is_listed_not_diagnosed_and_never_in_a_statustext(two_frozen: Path, tmp_path: Path) -> None:
-    mon, texts = run_live(named_sys1(tmp_path), tmp_path / "a.jsonl", records(two_frozen))
+@pytest.mark.parametrize("workers", [0, 2])  # 2: the worker's router lists it, the ingest drops it
+def test_a_stranger_is_listed_not_diagnosed_and_never_in_a_statustext(two_frozen: Path, tmp_path: Path,
+                                                                     workers: int) -> None:
+    mon, texts = run_live(named_sys1(tmp_path), tmp_path / "a.jsonl", records(two_frozen), workers)
     assert sorted(mon.router.aircraft) == [1]
-    assert 42 in mon.router.not_diagnosed
+    assert 42 in mon.router.not_diagnosed and mon.links[0].counters.foreign > 0
     assert [w for w in mon.warnings if "sys42" in w] == [
         "sys42 is not in the monitor config's [aircraft]: not diagnosed (adopt_unknown = true diagnoses it)"]
     ev = read_jsonl(tmp_path / "a.jsonl")
