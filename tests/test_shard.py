@@ -3,12 +3,13 @@
 The same alarms as the in-process monitor and as replay of the recorded flight; an
 acknowledgement routed to the worker that owns the aircraft releases its latched alarm; a killed
 worker is reported and restarted, its aircraft starting over; a worker that falls behind drops
-and counts; rate requests asked by a worker reach the autopilot; no process is left behind after
-a stop."""
+and counts; rate requests asked by a worker reach the autopilot; signed frames are checked by the
+ingest before they go to a worker; no process is left behind after a stop."""
 
 from __future__ import annotations
 
 import asyncio
+import hashlib
 import os
 import signal
 import subprocess
@@ -21,11 +22,12 @@ from pathlib import Path
 from flightgen import Flight, write_flight
 from sim_autopilot import SimAutopilot
 from test_dashboard import render
-from test_monitor import free_udp_port, health_only_config, records, with_monitor
+from test_monitor import free_udp_port, health_only_config, records, resign, with_monitor
 
 from groundfdi.monitor import shard
 from groundfdi.monitor.daemon import Monitor
 from groundfdi.monitor.demo import UdpStreamer
+from groundfdi.monitor.links import Link
 from groundfdi.monitor.rate_requests import MARGIN
 from groundfdi.pipelines.airspeed import AirspeedPipeline
 from groundfdi.profile import MonitorConfig
@@ -237,7 +239,7 @@ def test_no_worker_outlives_the_monitor_after_ctrl_c(tmp_path: Path) -> None:
 def test_rate_requests_from_a_worker_reach_the_autopilot() -> None:
     port = free_udp_port()
     mon = Monitor(MonitorConfig(), [f"udpin:127.0.0.1:{port}"], [], "", request_rates=True, workers=1, fsync=False)
-    ap = SimAutopilot(port, "interval", 6.0)
+    ap = SimAutopilot(port, "interval", 4.0)
 
     async def body() -> None:
         ap.start()
@@ -253,3 +255,22 @@ def test_rate_requests_from_a_worker_reach_the_autopilot() -> None:
     ask = AirspeedPipeline.min_rates_hz["groundspeed"] * MARGIN
     assert [w for _, w in ap.requests] == [f"interval GPS_RAW_INT {ask:.3g}", "interval VFR_HUD 10"]
     assert mon.rates is None and mon.links[0].counters.sent > 0
+
+
+def test_signed_frames_are_checked_by_the_ingest_before_they_go_to_a_worker(tmp_path: Path) -> None:
+    """Sharded, the link hands on raw frames (``on_frame``) after the same checks: the signature
+    first, then the stream's timestamp; the bytes handed on are the frame as received."""
+    key = hashlib.sha256(b"k").digest()
+    got: list[tuple[int, bytes]] = []
+    link = Link("udpin:127.0.0.1:0", lambda *_: None, signing_key=key, require_signing=True,
+                on_frame=lambda _l, _a, frame, sysid, _t: got.append((sysid, frame)))
+    log = write_flight(tmp_path / "one.tlog", Flight(duration=4.0, gcs_statustext=False))
+    recs = records(log)[:100]
+    good = resign(recs, 1, key)
+    for group in (good, resign(recs, 2, None), resign(recs, 3, hashlib.sha256(b"x").digest())):
+        for _t, b in group:
+            link.feed_datagram(b, ("127.0.0.1", 5), 0.0)
+    link.feed_datagram(resign(recs[:1], 1, key, timestamp=5)[0][1], ("127.0.0.1", 5), 0.0)  # a replay
+    assert got == [(1, b) for _t, b in good]
+    c = link.counters
+    assert (c.messages, c.unsigned_dropped, c.bad_signature_dropped, c.replayed_dropped) == (100, 100, 100, 1)
