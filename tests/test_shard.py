@@ -239,7 +239,7 @@ def test_no_worker_outlives_the_monitor_after_ctrl_c(tmp_path: Path) -> None:
 def test_rate_requests_from_a_worker_reach_the_autopilot() -> None:
     port = free_udp_port()
     mon = Monitor(MonitorConfig(), [f"udpin:127.0.0.1:{port}"], [], "", request_rates=True, workers=1, fsync=False)
-    ap = SimAutopilot(port, "interval", 4.0)
+    ap = SimAutopilot(port, "interval", 6.0)
 
     async def body() -> None:
         ap.start()
