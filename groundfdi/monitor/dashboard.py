@@ -3,7 +3,9 @@
 ``Dashboard(monitor)`` is a rich renderable that reads the monitor's state
 when it is rendered; ``run_dashboard`` shows it in a full-screen ``Live``
 refreshed from the asyncio loop itself (``auto_refresh=False``: no second
-thread ever reads state the loop is changing) and reads single keys:
+thread ever reads state the loop is changing; a sharded monitor's frame is
+drawn in a thread from a copy the loop made, ``snapshot.MonitorView``, so the
+loop goes on forwarding packets meanwhile) and reads single keys:
 
 - ``a``: acknowledge every listed alarm (silences the bell; logged);
 - ``1``-``9``: acknowledge that alarm of the list;
@@ -41,9 +43,15 @@ from rich.text import Text
 from ..sinks import headline
 from .board import AlarmEntry
 from .render_budget import RenderBudget
+from .snapshot import MonitorView
 from .views import STYLE_ALARM, STYLE_LOST, AircraftView, fmt_clock, fmt_estimate
 
 BELL_EVERY_S = 3.0
+PANEL_MIN_LINES = 9  # an aircraft panel's fewest lines: borders, link (3), status, a signal, a test
+TABLE_ROW_MIN_LINES = 2  # an aircraft's fewest lines in the table: its id and its status
+#: the interpreter's thread switch interval while a sharded monitor's frame is drawn in a thread: the
+#: loop waits at most this long for the interpreter at each system call it makes meanwhile (5 ms default)
+DRAW_SWITCH_S = 0.0005
 STYLE_CLEARED = "bold black on yellow"
 
 
@@ -80,15 +88,22 @@ class Dashboard:
         alarm_rows = min(max(n_alarms, 1), 5) + 1  # the alarm list keeps room for 5 rows and its header
         budget = max(1, height - fixed - alarm_rows)
         # the richest aircraft view that fits: panels, a table, one line each (cut if need be)
+        # (a layout that cannot fit, from the fewest lines it takes, is not rendered to find out: with
+        # many aircraft that measuring was most of a frame's cost)
         body: Any = None
+        per_row = max(1, min(len(views), width // 66))
+        if detailed and -(-len(views) // per_row) * PANEL_MIN_LINES > budget:
+            detailed = False
         if detailed:
             body = self._aircraft_panels(views, width)
             if lines(body) > budget:
                 body, detailed = None, False
-        if body is None:
+        if body is None and TABLE_ROW_MIN_LINES * len(views) <= budget:
             body = self._aircraft_table(views)
             if lines(body) > budget:
-                body = self._aircraft_lines(views, budget)
+                body = None
+        if body is None:
+            body = self._aircraft_lines(views, budget)
         left = max(2, height - fixed - lines(body))
         if detailed:
             alarms = self._alarm_table(left // 2 + 2 if mon.board.recent else left, width)
@@ -310,6 +325,10 @@ async def run_dashboard(mon: Any, stop: asyncio.Event, duration: float | None = 
     end = None if duration is None else loop.time() + duration
     dash = Dashboard(mon)
     budget = RenderBudget()
+    sharded = getattr(mon, "pool", None) is not None
+    switch = sys.getswitchinterval()
+    if sharded:
+        sys.setswitchinterval(DRAW_SWITCH_S)
     last_bell = -math.inf
     with cbreak_stdin() as tty, Live(dash, console=console, auto_refresh=False, screen=True,
                                       redirect_stdout=True, redirect_stderr=True) as live:
@@ -321,19 +340,24 @@ async def run_dashboard(mon: Any, stop: asyncio.Event, duration: float | None = 
                     data = os.read(fd, 64).decode("utf-8", "replace")  # unbuffered: no key waits
                     for key in data:
                         handle_key(mon, key, stop)
-                    if data:
+                    if data and not sharded:
                         budget.draw(live, dash)
 
             loop.add_reader(fd, on_key)
         try:
             while not stop.is_set() and (end is None or loop.time() < end):
-                wait = budget.frame(live, dash, behind=mon.backlog() > 0 or any(l.burst for l in mon.links))
+                behind = mon.backlog() > 0 or any(l.burst for l in mon.links)
+                if sharded:  # a copy drawn in a thread: the loop goes on forwarding packets meanwhile
+                    wait = await asyncio.to_thread(budget.frame, live, Dashboard(MonitorView.of(mon)), behind)
+                else:
+                    wait = budget.frame(live, dash, behind=behind)
                 if mon.board.ringing and loop.time() - last_bell >= BELL_EVERY_S:
                     console.bell()
                     last_bell = loop.time()
                 with contextlib.suppress(TimeoutError):
                     await asyncio.wait_for(stop.wait(), wait)
         finally:
+            sys.setswitchinterval(switch)
             mon.stats.frames = budget.stats
             if tty:
                 loop.remove_reader(sys.stdin.fileno())
