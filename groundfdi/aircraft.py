@@ -24,8 +24,11 @@ from __future__ import annotations
 
 import math
 from collections import defaultdict, deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
+
+import numpy as np
 
 from .alarms import PipelineAlarms, alarms_for
 from .events import Event, Verdict
@@ -34,6 +37,7 @@ from .profile import Profile
 from .rate_gate import OFF, ON, RateGate, merged_needs
 from .signals import SIGNALS, SignalState
 from .telemetry.clock import REBOOT
+from .telemetry.columns import Columns
 from .telemetry.decode import Decoder, preferred_message
 
 #: the pseudo-pipeline whose verdicts are about the link, not the aircraft: link loss, pipeline
@@ -43,6 +47,8 @@ LINK_CLEAR_S = 0.0
 
 #: packets per component remembered for duplicate detection (MAVLink's seq wraps after 256)
 DUPLICATE_WINDOW = 128
+#: weight of a new interval in a message type's running receive interval (``LinkStats.interval``)
+RATE_GAIN = 0.1
 _RANGES = {n: (s.lo, s.hi) for n, s in SIGNALS.items()}
 
 
@@ -167,7 +173,7 @@ class Aircraft:
             dt = recv_t - prev
             if dt > 0:
                 iv = link.interval.get(mtype)
-                link.interval[mtype] = dt if iv is None else iv + 0.1 * (dt - iv)
+                link.interval[mtype] = dt if iv is None else iv + RATE_GAIN * (dt - iv)
         link.last_seen[mtype] = recv_t
 
         handler = self.decoder.handlers.get(mtype)
@@ -211,10 +217,72 @@ class Aircraft:
                 link.out_of_order += 1
                 return []
             iv = link.interval.get(source)
-            link.interval[source] = t - last if iv is None else iv + 0.1 * (t - last - iv)
+            link.interval[source] = t - last if iv is None else iv + RATE_GAIN * (t - last - iv)
         self._last_t[source] = t
         self.t = t
         return self._apply(source, t, updated, t_rel, [])
+
+    def handle_columns(self, cols: Columns, t0: float,
+                       sink: Callable[[list[Event]], None] | None = None) -> None:
+        """An onboard log read whole (``telemetry.columns.Columns``): the same events as
+        ``handle_samples`` on each of its samples, but only the samples a pipeline consumes are
+        stored and stepped (``column_feed.plan``); the link counters come from the whole columns.
+        ``sink`` gets each step's events as they come."""
+        from .column_feed import link_counts, plan
+
+        n = len(cols)
+        if not n:
+            return
+        needs = {s for g in self.gates.values() for s in g.needs}
+        pl = plan(cols, self.pipelines, self._ticked, self._by_trigger, needs, self._next_tick)
+        sig = self.sig
+        value, time, source, store, rejected = sig.value, sig.time, sig.source, sig.store, sig.rejected
+        step = self._step
+        spec = [[(c, s, s in pl.exact) for c, s in enumerate(tp.signals)] for tp in cols.topics]
+        kept = np.asarray(pl.kept, dtype=np.int64)
+        ksrc, krow = cols.src[kept], cols.row[kept]
+        data: list[Any] = [None] * kept.size
+        for j, tp in enumerate(cols.topics):  # the kept rows' values and valid flags, as lists
+            sel = np.flatnonzero(ksrc == j)
+            rows = krow[sel]
+            for q, v, ok in zip(sel.tolist(), tp.values[rows].tolist(), cols.valid[j][rows].tolist(), strict=True):
+                data[q] = (j, v, ok)
+        names, tl = cols.names, cols.t.tolist()
+        rej_at, rej_sig = cols.rejected_at.tolist(), cols.rejected_sig
+        r, nr = 0, len(rej_at)
+        for i, (j, vals, ok), fired in zip(pl.kept, data, pl.fires, strict=True):
+            while r < nr and rej_at[r] <= i:
+                s = rej_sig[r]
+                rejected[s] = rejected.get(s, 0) + 1
+                r += 1
+            t, name = tl[i], names[j]
+            for c, s, exact in spec[j]:
+                if ok[c]:
+                    if exact:
+                        store(s, vals[c], t, name)
+                    else:
+                        value[s] = vals[c]
+                        time[s] = t
+                        source[s] = name
+            for p in fired:
+                evs = step(p, t, t - t0)
+                if evs and sink is not None:
+                    sink(evs)
+        for s in rej_sig[r:]:
+            rejected[s] = rejected.get(s, 0) + 1
+        link = self.link
+        counts, last, interval = link_counts(cols)
+        link.messages += n
+        for name, k in counts.items():
+            link.count[name] += k
+            self._last_t[name] = last[name]
+        link.interval.update(interval)
+        link.out_of_order += cols.out_of_order
+        if link.first_heard != link.first_heard:
+            link.first_heard = tl[0]
+        link.last_heard = self.t = tl[-1]
+        self.t_rel = tl[-1] - t0
+        self._next_tick = pl.next_tick
 
     def _apply(self, mtype: str, t: float, updated: list[tuple[str, float]], t_rel: float,
                events: list[Event]) -> list[Event]:

@@ -51,6 +51,13 @@ class Pipeline:
     def required(self) -> tuple[str, ...]:
         return self.required_signals
 
+    @property
+    def reads(self) -> tuple[str, ...] | None:
+        """The signals whose latest value or time ``step`` reads (``SignalState.value`` / ``time``),
+        or None: any. Between two steps an onboard log's samples of other signals need not reach
+        the aircraft (``column_feed``); the rejection counts are always kept."""
+        return None
+
     def step(self, t: float, sig: SignalState) -> list[Verdict]:
         raise NotImplementedError
 

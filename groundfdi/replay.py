@@ -160,7 +160,7 @@ def _finish(report: dict[str, Any], router: Router, record_series: bool, stats: 
 def _replay_onboard(log_path: str | Path, kind: str, router: Router, record_series: bool,
                     sinks: list[Callable[[Event], None]], progress: Callable[[int], None] | None) -> ReplayResult:
     """Replay an onboard log (``telemetry.onboard``): its one aircraft gets SI samples on the boot
-    clock (``Aircraft.handle_samples``); t = 0 is the log's first record."""
+    clock (``Aircraft.handle_columns``); t = 0 is the log's first record."""
     def configure(log: OnboardLog) -> tuple[Any, dict[str, float]] | None:
         why = f"is of a {log.format} log that does not say its vehicle type"
         ac = router.aircraft_for(log.sysid, log.mav_type, why)
@@ -172,16 +172,14 @@ def _replay_onboard(log_path: str | Path, kind: str, router: Router, record_seri
     t0 = log.start_s
     last = t0
     wall0 = time.perf_counter()
-    if ac is not None:
-        handle = ac.handle_samples
-        for t, src, updates in log.samples:
-            n += 1
-            last = t
-            events = handle(src, t, updates, t - t0)
-            if events and sinks:
-                _to_sinks(events, sinks)
-            if progress is not None and not n & 0x3FFF:
-                progress(n)
+    if ac is not None and log.columns is not None:
+        cols = log.columns
+        ac.handle_columns(cols, t0, (lambda evs: _to_sinks(evs, sinks)) if sinks else None)
+        n = len(cols)
+        if n:
+            last = float(cols.t[-1])
+        if progress is not None:
+            progress(n)
         if n == 0:
             raise NoRecordsError(f"no samples groundfdi reads in {log_path} ({log.format} log without "
                                  "any of the messages of docs/telemetry.md's table)")

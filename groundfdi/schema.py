@@ -11,6 +11,7 @@ schema as documentation, so docs and validation cannot drift apart.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import types
 import typing
@@ -155,9 +156,15 @@ def _units(meta: dict[str, Any]) -> str:
     return f" [{u}]" if u else ""
 
 
+@functools.cache
+def _hints(cls: type) -> dict[str, Any]:
+    """``cls``'s resolved annotations (once per class: every replay loads its profiles)."""
+    return typing.get_type_hints(cls)
+
+
 def load_table(cls: type, table: dict[str, Any], path: str | Path, prefix: str = "") -> Any:
     """Validate ``table`` against dataclass ``cls`` and build it."""
-    hints = typing.get_type_hints(cls)
+    hints = _hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls)}
     for k in table:
         if k not in fields:
@@ -195,7 +202,7 @@ def reference_markdown(cls: type, title: str, prefix: str = "") -> str:
         out.append(doc + "\n")
     out.append("| key | type | default | units | description (source) |")
     out.append("|---|---|---|---|---|")
-    hints = typing.get_type_hints(cls)
+    hints = _hints(cls)
     nested = []
     for f in dataclasses.fields(cls):
         tp = hints[f.name]

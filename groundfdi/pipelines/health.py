@@ -77,6 +77,11 @@ class HealthPipeline(Pipeline):
     def required(self) -> tuple[str, ...]:
         return self._required
 
+    @property
+    def reads(self) -> tuple[str, ...]:
+        """The required signals (missing), the frozen ones and the ground speed (in flight)."""
+        return (*self._required, *self.params.frozen_signals, "groundspeed")
+
     def step(self, t: float, sig: SignalState) -> list[Verdict]:
         p: HealthParams = self.params
         out: list[Verdict] = []

@@ -34,6 +34,7 @@ import numpy as np
 
 from ..atmosphere import isa_density
 from ..errors import SourceError
+from .columns import Columns, Sample, Topic, build, in_order
 from .decode import FALLBACK_S
 from .mapping import ServoMap, TelemetryMap
 
@@ -45,10 +46,6 @@ DEFAULT_MAX_HZ = 50.0
 #: logged parameters the report lists (what the airspeed and surfaces were set up with), used or not:
 #: ARSPD_RATIO is already applied in ArduPilot's ARSP.Airspeed, so it is shown, never applied again
 REPORTED_PARAMS = ("ARSPD_", "SERVO", "ASPD_", "PWM_MAIN_", "PWM_AUX_", "SYSID_THISMAV", "MAV_SYS_ID", "MAV_TYPE")
-
-Updates = list[tuple[str, float]]
-Sample = tuple[float, str, Updates]
-
 
 class OnboardError(SourceError):
     """An onboard log that cannot be read at all (the message names the file and says why)."""
@@ -87,6 +84,8 @@ class OnboardLog:
     params_used: dict[str, str] = field(default_factory=dict)
     stats: dict[str, int] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
+    #: the same samples as columns (``columns.Columns``: what ``prepare`` built), None before
+    columns: Columns | None = None
 
     def summary(self) -> dict[str, Any]:
         """The report's ``onboard`` block."""
@@ -113,23 +112,25 @@ class Decimator:
     def mask(self, source: str, t: np.ndarray) -> np.ndarray:
         """``keep`` over a source's sample times, as a boolean mask."""
         dt = self.dt.get(source)
-        if dt is None:
+        if dt is None or not t.size:
             return np.ones(t.size, dtype=bool)
         half = 0.5 * dt
+        tl = t.tolist()
+        out = bytearray(len(tl))
         due = self.due.get(source)
-        out = []
-        for x in t.tolist():  # (``keep``'s rule, inlined: this runs once per sample of the log)
-            if due is None:
-                due = x + dt
-                out.append(True)
-            elif x < due - half:
-                out.append(False)
-            else:
-                due = max(due + dt, x + half)
-                out.append(True)
-        if due is not None:
-            self.due[source] = due
-        mask = np.array(out, dtype=bool)
+        start = 0
+        if due is None:
+            due, out[0], start = tl[0] + dt, 1, 1
+        lim = due - half
+        for i in range(start, len(tl)):  # (``keep``'s rule, inlined: this runs once per sample of the log)
+            x = tl[i]
+            if x >= lim:
+                out[i] = 1
+                d2, x2 = due + dt, x + half
+                due = d2 if d2 > x2 else x2
+                lim = due - half
+        self.due[source] = due
+        mask = np.frombuffer(bytes(out), dtype=np.uint8).astype(bool)
         self.dropped += int(mask.size - np.count_nonzero(mask))
         return mask
 
@@ -179,16 +180,19 @@ def servo_map_from_params(channel: int, trim_us: float | None, reversed_: bool,
 
 def prepare(topics: dict[str, Topic], design_hz: dict[str, float], order: dict[str, list[str]],
             log: OnboardLog) -> Iterator[Sample]:
-    """The samples of ``topics`` on whole arrays: each thinned to its target rate (``Decimator``),
-    a less preferred source of a signal (``order``) blanked while a better one has been heard within
-    ``decode.FALLBACK_S`` (the MAVLink decoder's rule), the ISA density added beside each altitude; then
-    merged in log order. ``log.fed`` says which field fed which signal, ``log.stats`` what was thinned."""
-    dec = Decimator(source_rates({k: tp.signals for k, tp in topics.items()}, design_hz))
+    """The samples of ``topics`` on whole arrays: out-of-order ones dropped (``columns.in_order``), each
+    source thinned to its target rate (``Decimator``), a less preferred source of a signal (``order``)
+    blanked while a better one has been heard within ``decode.FALLBACK_S`` (the MAVLink decoder's rule),
+    the ISA density added beside each altitude; then merged in log order into ``log.columns``
+    (``columns.build``: the rejections of the rows the thinning dropped still count). Returns them as
+    ``(t, source, updates)`` samples; ``log.fed`` says which field fed which signal, ``log.stats`` what
+    was thinned."""
+    late = 0
     for name, tp in list(topics.items()):
-        keep = dec.mask(name, tp.t)
-        if not keep.all():
-            topics[name] = Topic(tp.t[keep], tp.signals, tp.fields, tp.values[keep],
-                                 None if tp.order is None else tp.order[keep])
+        topics[name], n = in_order(tp)
+        late += n
+    dec = Decimator(source_rates({k: tp.signals for k, tp in topics.items()}, design_hz))
+    keep = {name: dec.mask(name, tp.t) for name, tp in topics.items()}
     for sig, srcs in order.items():
         present = [k for k in srcs if k in topics and sig in topics[k].signals]
         for i, name in enumerate(present[1:], 1):
@@ -196,10 +200,13 @@ def prepare(topics: dict[str, Topic], design_hz: dict[str, float], order: dict[s
             heard = np.zeros(tp.t.size, dtype=bool)
             for better in present[:i]:
                 b = topics[better]
-                bt = np.sort(b.t[~np.isnan(b.values[:, b.signals.index(sig)])])
+                fed = keep[better] & ~np.isnan(b.values[:, b.signals.index(sig)])
+                bt = np.sort(b.t[fed])
                 k = np.searchsorted(bt, tp.t, side="right") - 1
                 heard |= (k >= 0) & (tp.t - bt[np.clip(k, 0, None)] <= FALLBACK_S) if bt.size else False
             tp.values[heard, tp.signals.index(sig)] = np.nan
+    dropped = {name: topics[name].rows(~k) for name, k in keep.items() if not k.all()}
+    topics = {name: tp if keep[name].all() else tp.rows(keep[name]) for name, tp in topics.items()}
     counts: dict[tuple[str, str], int] = {}
     names: dict[tuple[str, str], str] = {}
     for name, tp in list(topics.items()):
@@ -215,7 +222,10 @@ def prepare(topics: dict[str, Topic], design_hz: dict[str, float], order: dict[s
                 names[(name, sig)] = tp.fields.get(sig, name)
     log.fed.update(_fed(counts, names))
     log.stats["decimated"] = dec.dropped
-    return merge(topics)
+    if late:
+        log.stats["out_of_order"] = late
+    log.columns = build(topics, dropped, late)
+    return log.columns.samples()
 
 
 def _fed(counts: dict[tuple[str, str], int], names: dict[tuple[str, str], str]) -> dict[str, str]:
@@ -245,36 +255,3 @@ def open_onboard(path: str | Path, kind: str, configure: Configure) -> OnboardLo
     else:
         raise OnboardError(f"{path}: not an onboard log")
     return read(path, configure)
-
-
-@dataclass
-class Topic:
-    """One message's or topic's samples, read whole: times, SI values, which field fed each signal."""
-
-    t: np.ndarray  # boot time, s
-    signals: list[str]
-    fields: dict[str, str]  # signal -> "MESSAGE.Field"
-    values: np.ndarray  # one column per signal
-    order: np.ndarray | None = None  # position in the log (DataFlash: file offset) to merge by, else t
-
-
-def merge(topics: dict[str, Topic]) -> Iterator[Sample]:
-    """Every topic's samples in log order (``order``, else time; a stable sort: equal keys keep the
-    topics' order); a NaN value (the log's "no value") is left out of its sample."""
-    if not topics:
-        return
-    names = list(topics)
-    keys = np.concatenate([tp.order if tp.order is not None else tp.t for tp in topics.values()])
-    t = np.concatenate([tp.t for tp in topics.values()])
-    src = np.concatenate([np.full(tp.t.size, i) for i, tp in enumerate(topics.values())])
-    row = np.concatenate([np.arange(tp.t.size) for tp in topics.values()])
-    order = np.argsort(keys, kind="stable")
-    rows = []
-    for tp in topics.values():
-        nan = bool(np.isnan(tp.values).any())
-        rows.append([[(s, v) for s, v in zip(tp.signals, r, strict=True) if not nan or v == v]
-                     for r in tp.values.tolist()])
-    for tt, si, ri in zip(t[order].tolist(), src[order].tolist(), row[order].tolist(), strict=True):
-        u = rows[si][ri]
-        if u:
-            yield tt, names[si], u

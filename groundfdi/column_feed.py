@@ -1,0 +1,155 @@
+"""Feeding an onboard log's columns to its aircraft: only the samples a pipeline consumes.
+
+``Aircraft.handle_samples`` takes one sample at a time: count it, rate it, range-check and store
+each value, step the pipelines it triggers. For a log read whole (``telemetry.columns.Columns``)
+most of that is known in advance, per column, with numpy; ``plan`` works out, for one aircraft:
+
+- where each pipeline steps: a sample carrying one of its trigger signals (a valid value), and for
+  the periodic ones (``tick_s``) the samples at which the aircraft's one-second tick falls due, in
+  the order ``Aircraft._apply`` steps them;
+- which samples must reach the aircraft for every step to see the ``SignalState`` the
+  sample-by-sample path would give it: for each signal a pipeline ``reads`` (``Pipeline.reads``,
+  None: all), the last sample of that signal at or before each of its steps; for each signal a
+  rate gate measures (``RateGate.needs``), every sample, stored with ``SignalState.store`` so its
+  rate statistics are the same. The others carry values no step reads before they are replaced,
+  and are left out;
+- the rejections (a value outside its range, counted where it was logged) are counted before the
+  first sample fed after them, whatever the thinning; the link counters (samples, per-source
+  counts and rates) come from the whole columns.
+
+``Aircraft.handle_columns`` runs the plan; ``tests/test_column_feed.py`` checks it against
+``handle_samples`` on the same logs.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+import numpy as np
+
+from .pipeline import Pipeline
+from .telemetry.columns import Columns
+
+#: the aircraft's tick: a tick falls due this long after the last; one this far behind it restarts
+TICK_S = 1.0
+TICK_BACK_S = 2.0
+
+
+@dataclass
+class Plan:
+    kept: list[int]  # merged positions fed to the aircraft, in log order
+    fires: list[tuple[Pipeline, ...]]  # per kept position: the pipelines stepped there, in order
+    exact: set[str]  # signals stored with SignalState.store (a rate gate measures them)
+    next_tick: float  # the aircraft's next tick after the last sample
+
+
+def tick_positions(t: np.ndarray, next_tick: float) -> tuple[list[int], float]:
+    """Merged positions at which the aircraft's tick falls due (``Aircraft._apply``: at a sample at or
+    after the due time, or far before it: a clock step), and the due time after the last."""
+    out = []
+    nt = next_tick
+    back = TICK_BACK_S
+    for i, x in enumerate(t.tolist()):
+        if x >= nt or x < nt - back:
+            nt = x + TICK_S
+            out.append(i)
+    return out, nt
+
+
+def _split(cols: Columns) -> list[np.ndarray]:
+    """Merged positions of each source's rows, in row order."""
+    order = np.argsort(cols.src, kind="stable")
+    bounds = np.cumsum(np.bincount(cols.src, minlength=len(cols.names)))[:-1]
+    return np.split(order, bounds)
+
+
+def plan(cols: Columns, pipelines: list[Pipeline], ticked: list[Pipeline],
+         by_trigger: dict[str, list[Pipeline]], needs: Iterable[str], next_tick: float) -> Plan:
+    """What of ``cols`` to feed, and where each pipeline steps (see the module docstring)."""
+    n = len(cols)
+    pos = _split(cols)
+    where: dict[str, list[np.ndarray]] = {}  # signal -> merged positions of its valid values, per source
+    for j, tp in enumerate(cols.topics):
+        for c, s in enumerate(tp.signals):
+            where.setdefault(s, []).append(pos[j][cols.valid[j][:, c]])
+    at = {s: np.sort(np.concatenate(v)) if len(v) > 1 else v[0] for s, v in where.items()}
+    ticks, nt = tick_positions(cols.t, next_tick) if ticked else ([], next_tick)
+    tick = np.zeros(n, dtype=bool)
+    tick[ticks] = True
+    # the pipelines each sample steps: by which of its trigger columns are valid (and the tick)
+    step = tick.copy()
+    code = np.zeros(n, dtype=np.int64)
+    trig_cols: list[list[int]] = []
+    for j, tp in enumerate(cols.topics):
+        tc = [c for c, s in enumerate(tp.signals) if by_trigger.get(s)]
+        trig_cols.append(tc)
+        if tc:
+            bits = (cols.valid[j][:, tc] * (1 << np.arange(len(tc)))).sum(axis=1)
+            code[pos[j]] = bits
+            step[pos[j][bits > 0]] = True
+    steps = np.flatnonzero(step)
+    cache: dict[tuple[int, int, bool], tuple[Pipeline, ...]] = {}
+    fires_at: dict[int, tuple[Pipeline, ...]] = {}
+    src = cols.src
+    for i, j, k, tk in zip(steps.tolist(), src[steps].tolist(), code[steps].tolist(), tick[steps].tolist(),
+                           strict=True):
+        key = (j, k, tk)
+        f = cache.get(key)
+        if f is None:
+            fired: list[Pipeline] = []
+            sigs = cols.topics[j].signals
+            for b, c in enumerate(trig_cols[j]):
+                if k >> b & 1:
+                    for p in by_trigger[sigs[c]]:
+                        if p not in fired:
+                            fired.append(p)
+            if tk:
+                fired += [p for p in ticked if p not in fired]
+            f = cache[key] = tuple(fired)
+        fires_at[i] = f
+    # what must be fed: the steps, the last value of each read signal before each step, every
+    # value of a signal a rate gate measures
+    keep = step.copy()
+    exact = {s for s in needs if s in at}
+    for s in exact:
+        keep[at[s]] = True
+    for p in pipelines:
+        sp = np.array([i for i, f in fires_at.items() if p in f], dtype=np.int64)
+        if not sp.size:
+            continue
+        sp.sort()
+        reads = p.reads
+        for s in (at if reads is None else reads):
+            ps = at.get(s)
+            if ps is None or s in exact:
+                continue
+            k = np.searchsorted(ps, sp, side="right") - 1
+            keep[ps[k[k >= 0]]] = True
+    kept = np.flatnonzero(keep).tolist()
+    empty: tuple[Pipeline, ...] = ()
+    return Plan(kept, [fires_at.get(i, empty) for i in kept], exact, nt)
+
+
+def link_counts(cols: Columns) -> tuple[dict[str, int], dict[str, float], dict[str, float]]:
+    """Per source: samples fed, last time, and the receive-interval average ``LinkStats`` keeps
+    (``interval += RATE_GAIN * (dt - interval)``, from the first interval), from the whole columns."""
+    from scipy.signal import lfilter
+
+    from .aircraft import RATE_GAIN
+
+    counts, last, interval = {}, {}, {}
+    for j, name in enumerate(cols.names):
+        t = cols.topics[j].t
+        counts[name] = int(t.size)
+        last[name] = float(t[-1])
+        dt = np.diff(t)
+        if dt.size:
+            y, _ = lfilter([RATE_GAIN], [1.0, RATE_GAIN - 1.0], dt[1:], zi=[(1.0 - RATE_GAIN) * dt[0]])
+            interval[name] = float(y[-1]) if y.size else float(dt[0])
+    return counts, last, interval
+
+
+def first_time(cols: Columns) -> float:
+    return float(cols.t[0]) if len(cols) else math.nan
