@@ -28,8 +28,6 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-import numpy as np
-
 from .alarms import PipelineAlarms, alarms_for
 from .events import Event, Verdict
 from .pipeline import Pipeline, pipeline_class
@@ -226,63 +224,11 @@ class Aircraft:
                        sink: Callable[[list[Event]], None] | None = None) -> None:
         """An onboard log read whole (``telemetry.columns.Columns``): the same events as
         ``handle_samples`` on each of its samples, but only the samples a pipeline consumes are
-        stored and stepped (``column_feed.plan``); the link counters come from the whole columns.
+        stored and stepped (``column_feed``); the link counters come from the whole columns.
         ``sink`` gets each step's events as they come."""
-        from .column_feed import link_counts, plan
+        from .column_feed import feed
 
-        n = len(cols)
-        if not n:
-            return
-        needs = {s for g in self.gates.values() for s in g.needs}
-        pl = plan(cols, self.pipelines, self._ticked, self._by_trigger, needs, self._next_tick)
-        sig = self.sig
-        value, time, source, store, rejected = sig.value, sig.time, sig.source, sig.store, sig.rejected
-        step = self._step
-        spec = [[(c, s, s in pl.exact) for c, s in enumerate(tp.signals)] for tp in cols.topics]
-        kept = np.asarray(pl.kept, dtype=np.int64)
-        ksrc, krow = cols.src[kept], cols.row[kept]
-        data: list[Any] = [None] * kept.size
-        for j, tp in enumerate(cols.topics):  # the kept rows' values and valid flags, as lists
-            sel = np.flatnonzero(ksrc == j)
-            rows = krow[sel]
-            for q, v, ok in zip(sel.tolist(), tp.values[rows].tolist(), cols.valid[j][rows].tolist(), strict=True):
-                data[q] = (j, v, ok)
-        names, tl = cols.names, cols.t.tolist()
-        rej_at, rej_sig = cols.rejected_at.tolist(), cols.rejected_sig
-        r, nr = 0, len(rej_at)
-        for i, (j, vals, ok), fired in zip(pl.kept, data, pl.fires, strict=True):
-            while r < nr and rej_at[r] <= i:
-                s = rej_sig[r]
-                rejected[s] = rejected.get(s, 0) + 1
-                r += 1
-            t, name = tl[i], names[j]
-            for c, s, exact in spec[j]:
-                if ok[c]:
-                    if exact:
-                        store(s, vals[c], t, name)
-                    else:
-                        value[s] = vals[c]
-                        time[s] = t
-                        source[s] = name
-            for p in fired:
-                evs = step(p, t, t - t0)
-                if evs and sink is not None:
-                    sink(evs)
-        for s in rej_sig[r:]:
-            rejected[s] = rejected.get(s, 0) + 1
-        link = self.link
-        counts, last, interval = link_counts(cols)
-        link.messages += n
-        for name, k in counts.items():
-            link.count[name] += k
-            self._last_t[name] = last[name]
-        link.interval.update(interval)
-        link.out_of_order += cols.out_of_order
-        if link.first_heard != link.first_heard:
-            link.first_heard = tl[0]
-        link.last_heard = self.t = tl[-1]
-        self.t_rel = tl[-1] - t0
-        self._next_tick = pl.next_tick
+        feed(self, cols, t0, sink)
 
     def _apply(self, mtype: str, t: float, updated: list[tuple[str, float]], t_rel: float,
                events: list[Event]) -> list[Event]:

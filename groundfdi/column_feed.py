@@ -23,14 +23,18 @@ most of that is known in advance, per column, with numpy; ``plan`` works out, fo
 
 from __future__ import annotations
 
-import math
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from .events import Event
 from .pipeline import Pipeline
 from .telemetry.columns import Columns
+
+if TYPE_CHECKING:
+    from .aircraft import Aircraft
 
 #: the aircraft's tick: a tick falls due this long after the last; one this far behind it restarts
 TICK_S = 1.0
@@ -151,5 +155,58 @@ def link_counts(cols: Columns) -> tuple[dict[str, int], dict[str, float], dict[s
     return counts, last, interval
 
 
-def first_time(cols: Columns) -> float:
-    return float(cols.t[0]) if len(cols) else math.nan
+def feed(ac: Aircraft, cols: Columns, t0: float, sink: Callable[[list[Event]], None] | None = None) -> None:
+    """Run ``plan`` on aircraft ``ac`` (its own state: this is ``Aircraft.handle_columns``)."""
+    n = len(cols)
+    if not n:
+        return
+    needs = {s for g in ac.gates.values() for s in g.needs}
+    pl = plan(cols, ac.pipelines, ac._ticked, ac._by_trigger, needs, ac._next_tick)
+    sig = ac.sig
+    value, time, source, store, rejected = sig.value, sig.time, sig.source, sig.store, sig.rejected
+    step = ac._step
+    spec = [[(c, s, s in pl.exact) for c, s in enumerate(tp.signals)] for tp in cols.topics]
+    kept = np.asarray(pl.kept, dtype=np.int64)
+    ksrc, krow = cols.src[kept], cols.row[kept]
+    data: list[Any] = [None] * kept.size
+    for j, tp in enumerate(cols.topics):  # the kept rows' values and valid flags, as lists
+        sel = np.flatnonzero(ksrc == j)
+        rows = krow[sel]
+        for q, v, ok in zip(sel.tolist(), tp.values[rows].tolist(), cols.valid[j][rows].tolist(), strict=True):
+            data[q] = (j, v, ok)
+    names, tl = cols.names, cols.t.tolist()
+    rej_at, rej_sig = cols.rejected_at.tolist(), cols.rejected_sig
+    r, nr = 0, len(rej_at)
+    for i, (j, vals, ok), fired in zip(pl.kept, data, pl.fires, strict=True):
+        while r < nr and rej_at[r] <= i:
+            s = rej_sig[r]
+            rejected[s] = rejected.get(s, 0) + 1
+            r += 1
+        t, name = tl[i], names[j]
+        for c, s, exact in spec[j]:
+            if ok[c]:
+                if exact:
+                    store(s, vals[c], t, name)
+                else:
+                    value[s] = vals[c]
+                    time[s] = t
+                    source[s] = name
+        for p in fired:
+            evs = step(p, t, t - t0)
+            if evs and sink is not None:
+                sink(evs)
+    for s in rej_sig[r:]:
+        rejected[s] = rejected.get(s, 0) + 1
+    link = ac.link
+    counts, last, interval = link_counts(cols)
+    link.messages += n
+    for name, k in counts.items():
+        link.count[name] += k
+        ac._last_t[name] = last[name]
+    link.interval.update(interval)
+    link.out_of_order += cols.out_of_order
+    if link.first_heard != link.first_heard:
+        link.first_heard = tl[0]
+    link.last_heard = ac.t = tl[-1]
+    ac.t_rel = tl[-1] - t0
+    ac._next_tick = pl.next_tick

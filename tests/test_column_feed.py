@@ -1,0 +1,191 @@
+"""The onboard replay on whole columns (``column_feed``) gives what feeding every sample one at a
+time (``Aircraft.handle_samples``) gives: the same events, the same series at every step, the same
+link counters; the samples it leaves out are ones no step reads; and a value outside its range in a
+raw sample the thinning drops is still counted and reported."""
+
+from __future__ import annotations
+
+import math
+import struct
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from groundfdi.aircraft import Aircraft
+from groundfdi.column_feed import plan
+from groundfdi.profile import load_profile
+from groundfdi.replay import replay
+from groundfdi.signals import SIGNALS, SignalState
+from groundfdi.sim.onboard_logs import ULogWriter, tlog_to_onboard
+from groundfdi.telemetry.onboard import Decimator, open_onboard
+from groundfdi.telemetry.tlog import tlog_records
+
+LOGS = Path(__file__).resolve().parent.parent / "replay_logs"
+
+
+def per_sample(self: Aircraft, cols, t0, sink=None) -> None:
+    """The reference: every fed sample through ``handle_samples``."""
+    for t, src, updates in cols.samples():
+        evs = self.handle_samples(src, t, updates, t - t0)
+        if evs and sink is not None:
+            sink(evs)
+    self.link.out_of_order += cols.out_of_order
+
+
+def both(monkeypatch, path: Path, airframe: str):
+    a = replay(path, airframe=airframe, record_series=True)
+    with monkeypatch.context() as m:
+        m.setattr(Aircraft, "handle_columns", per_sample)
+        b = replay(path, airframe=airframe, record_series=True)
+    return a, b
+
+
+def health_only(tmp_path: Path, base: str) -> str:
+    text = (LOGS.parent / "configs" / f"{base}.toml").read_text().split("[pipelines")[0]
+    p = tmp_path / f"{base}-health.toml"
+    p.write_text(text + '\n[pipelines]\nrun = ["health"]\n')
+    return str(p)
+
+
+@pytest.fixture(scope="module")
+def flights(tmp_path_factory):
+    """25 s around each onboard replay_log's fault (or its start), as .bin and .ulg."""
+    d = tmp_path_factory.mktemp("columns")
+    out = {}
+    for name, profile, sysid, start in (("banshee_step", "banshee", 1, 40.0),
+                                        ("airdata_table2", "citation", 2, 0.0),
+                                        ("vireo_left_stuck_turn", "vireo", 3, 10.0)):
+        recs = tlog_records(LOGS / f"{name}.tlog")
+        t0 = recs[0][0] + start
+        tl = d / f"{name}.tlog"
+        tl.write_bytes(b"".join(struct.pack(">Q", int(round(t * 1e6))) + f for t, f in recs
+                                if t0 <= t <= t0 + 25.0))
+        kind = load_profile(profile).telemetry.airspeed_kind
+        out[name] = (profile, {k: tlog_to_onboard(tl, d / f"{name}.{s}", k, sysid, kind)
+                               for k, s in (("dataflash", "bin"), ("ulog", "ulg"))})
+    return out
+
+
+@pytest.mark.parametrize("kind", ["dataflash", "ulog"])
+@pytest.mark.parametrize("name", ["banshee_step", "airdata_table2", "vireo_left_stuck_turn"])
+def test_columns_give_what_sample_by_sample_gives(flights, monkeypatch, name, kind):
+    profile, files = flights[name]
+    a, b = both(monkeypatch, files[kind], profile)
+    assert a.events == b.events
+    ra, rb = a.report["aircraft"][0], b.report["aircraft"][0]
+    assert ra["link"] == rb["link"] and ra["diagnosis_off"] == rb["diagnosis_off"]
+    assert a.report["messages"] == b.report["messages"] > 1000
+    sa, sb = a.series[ra["sysid"]], b.series[rb["sysid"]]
+    assert sa.keys() == sb.keys()
+    for pipe in sa:
+        assert sa[pipe].keys() == sb[pipe].keys(), pipe
+        assert sa[pipe]["t"].size > 100, pipe
+        for k in sa[pipe]:
+            assert np.array_equal(sa[pipe][k], sb[pipe][k], equal_nan=True), (pipe, k)
+
+
+@pytest.mark.parametrize("kind", ["dataflash", "ulog"])
+def test_health_alone_reads_few_samples_and_sees_the_same(flights, monkeypatch, tmp_path, kind):
+    _profile, files = flights["banshee_step"]
+    prof = health_only(tmp_path, "banshee")
+    a, b = both(monkeypatch, files[kind], prof)
+    assert a.events == b.events and a.report["aircraft"][0]["link"] == b.report["aircraft"][0]["link"]
+    assert np.array_equal(a.series[1]["health"]["frozen_airspeed_s"], b.series[1]["health"]["frozen_airspeed_s"],
+                          equal_nan=True)
+    # what reached the aircraft: the airspeed (its trigger), attitude and GPS (what it reads), not the rest
+    ac0 = Aircraft(1, load_profile(prof))
+    log = open_onboard(files[kind], kind, lambda _l: (ac0.profile.telemetry, ac0.design_rates()))
+    pl = plan(log.columns, ac0.pipelines, ac0._ticked, ac0._by_trigger, (), ac0._next_tick)
+    fed_sources = {log.columns.names[j] for j in log.columns.src[pl.kept].tolist()}
+    assert len(pl.kept) < 0.7 * len(log.columns)
+    assert not fed_sources & {"IMU", "BARO", "RPM", "XKF1", "sensor_combined", "vehicle_air_data", "rpm",
+                              "vehicle_local_position"}
+
+
+def ulog_with_imu_spikes(path: Path, spikes: list[int]) -> tuple[Path, np.ndarray]:
+    """20 s of level flight: attitude, airspeed and GPS at 10-25 Hz, the IMU at 250 Hz with
+    ``spikes`` (sample indices) at 1000 m/s^2 (beyond the 160 m/s^2 any IMU reads)."""
+    w = ULogWriter(1_000_000)
+    w.add_topic("vehicle_attitude", [("float[4]", "q")])
+    w.add_topic("airspeed", [("float", "indicated_airspeed_m_s"), ("float", "true_airspeed_m_s")])
+    w.add_topic("vehicle_gps_position", [("int32_t", "lat"), ("int32_t", "lon"), ("int32_t", "alt"),
+                                         ("float", "vel_m_s"), ("float", "cog_rad"), ("uint8_t", "fix_type")])
+    w.add_topic("sensor_combined", [("float[3]", "gyro_rad"), ("float[3]", "accelerometer_m_s2")])
+    rng = np.random.default_rng(11)
+    t_imu = 1.0 + np.arange(5000) * 0.004 + rng.normal(0, 1e-4, 5000)
+    bad = set(spikes)
+    events = [(1.0 + i * 0.04, "a", i) for i in range(500)] + [(1.0 + i * 0.2, "g", i) for i in range(100)] + \
+             [(float(x), "i", i) for i, x in enumerate(t_imu)]
+    for t, what, i in sorted(events):
+        us = t * 1e6
+        if what == "a":
+            w.write("vehicle_attitude", us, 1.0, 0.0, 0.0, 0.0)
+            w.write("airspeed", us, 20.0 + 0.3 * math.sin(i * 0.7), 20.5)
+        elif what == "g":
+            w.write("vehicle_gps_position", us, 471000000, 82000000, 500000, 21.0, 1.0, 3)
+        else:
+            w.write("sensor_combined", us, 0.0, 0.0, 0.0, 0.1, 0.0, 1000.0 if i in bad else -9.8)
+    path.write_bytes(w.getvalue())
+    return path, t_imu
+
+
+def test_a_spike_in_a_thinned_away_250hz_imu_sample_is_still_reported(tmp_path):
+    prof = health_only(tmp_path, "banshee")
+    rates = Aircraft(1, load_profile(prof)).design_rates()
+    # the 250 Hz IMU goes to the aircraft at 50 Hz (nothing the health pipeline runs declares more):
+    # three spikes in samples the thinning drops, within the out-of-range window (3 in 10 s)
+    _, t_imu = ulog_with_imu_spikes(tmp_path / "probe.ulg", [])
+    keep = Decimator({"sensor_combined": 50.0}).mask("sensor_combined", t_imu)
+    dropped = np.flatnonzero(~keep)
+    spikes = [int(dropped[dropped > k][0]) for k in (1500, 2000, 2500)]
+    assert rates.get("az", 50.0) == 50.0 and not keep[spikes].any()
+    path, _ = ulog_with_imu_spikes(tmp_path / "spikes.ulg", spikes)
+    res = replay(path, airframe=prof)
+    link = res.report["aircraft"][0]["link"]
+    warn = [e for e in res.events if e["fault"] == "signal_out_of_range" and e["state"] == "raised"]
+    assert link["rejected_values"] == {"az": 3}
+    assert len(warn) == 1 and warn[0]["sensor"] == "az"
+    # as the same log fed whole, sample by sample (nothing thinned): the same warning, within a second
+    ac = Aircraft(1, load_profile(prof))
+    log = open_onboard(path, "ulog", lambda _l: (ac.profile.telemetry, dict.fromkeys(SIGNALS, 1000.0)))
+    events = [e for t, src, u in log.samples for e in ac.handle_samples(src, t, u, t - log.start_s)]
+    ref = [e for e in events if e.fault == "signal_out_of_range" and e.state == "raised"]
+    assert ac.sig.rejected == {"az": 3} and len(ref) == 1 and ref[0].sensor == "az"
+    assert abs(ref[0].time_boot_s - warn[0]["time_boot_s"]) <= 1.0
+
+
+class Reads(dict):
+    """A dict that remembers which keys were read."""
+
+    def __init__(self, *a, seen: set[str]) -> None:
+        super().__init__(*a)
+        self.seen = seen
+
+    def __getitem__(self, k):
+        self.seen.add(k)
+        return super().__getitem__(k)
+
+    def get(self, k, default=None):
+        self.seen.add(k)
+        return super().get(k, default)
+
+    def __contains__(self, k):
+        self.seen.add(k)
+        return super().__contains__(k)
+
+
+def test_health_reads_only_what_it_declares():
+    prof = load_profile("banshee")
+    ac = Aircraft(1, prof)
+    health = next(p for p in ac.pipelines if p.name == "health")
+    seen: set[str] = set()
+    sig = SignalState()
+    sig.value = Reads({n: 0.5 * (s.lo + s.hi) for n, s in SIGNALS.items()}, seen=seen)
+    sig.time = Reads(dict.fromkeys(SIGNALS, 0.0), seen=seen)
+    sig.value["groundspeed"] = 30.0
+    sig.rejected = {"az": 4, "airspeed": 1}
+    for t in np.arange(0.0, 30.0, 0.04):  # in flight, the airspeed frozen, then the inputs ageing out
+        sig.time["airspeed"] = sig.time["groundspeed"] = min(t, 12.0)
+        health.step(float(t), sig)
+    assert seen and seen <= set(health.reads)
