@@ -52,18 +52,22 @@ TABLE: dict[str, tuple[Row, ...]] = {
             ("lon", "Lng", 1.0, 0.0), ("alt", "Alt", 1.0, 0.0)),
     "POS": (("alt", "Alt", 1.0, 0.0),),
     "IMU": (("ax", "AccX", 1.0, 0.0), ("ay", "AccY", 1.0, 0.0), ("az", "AccZ", 1.0, 0.0),
-            ("gyro_x", "GyrX", 1.0, 0.0), ("gyro_y", "GyrY", 1.0, 0.0), ("gyro_z", "GyrZ", 1.0, 0.0)),
+            ("gyro_x", "GyrX", 1.0, 0.0), ("gyro_y", "GyrY", 1.0, 0.0), ("gyro_z", "GyrZ", 1.0, 0.0),
+            ("p", "GyrX", 1.0, 0.0), ("q", "GyrY", 1.0, 0.0), ("r", "GyrZ", 1.0, 0.0)),  # (body rates without RATE)
     "ATT": (("roll", "Roll", DEG2RAD, 0.0), ("pitch", "Pitch", DEG2RAD, 0.0), ("yaw", "Yaw", DEG2RAD, 0.0)),
     "RATE": (("p", "R", DEG2RAD, 0.0), ("q", "P", DEG2RAD, 0.0), ("r", "Y", DEG2RAD, 0.0)),
     "BARO": (("press_abs", "Press", 1.0, 0.0), ("temperature", "Temp", 1.0, 273.15)),
     "RPM": (("engine_speed", "rpm1", 1 / 60, 0.0),),
     "AOA": (("aoa", "AOA", DEG2RAD, 0.0), ("ssa", "SSA", DEG2RAD, 0.0)),
-    "CTUN": (("roll_cmd", "NavRoll", DEG2RAD, 0.0), ("throttle", "ThO", 0.01, 0.0)),
+    "CTUN": (("roll_cmd", "NavRoll", DEG2RAD, 0.0), ("throttle", "ThO", 0.01, 0.0), ("throttle", "ThrOut", 0.01, 0.0)),
     "XKF1": (("vn", "VN", 1.0, 0.0), ("ve", "VE", 1.0, 0.0), ("vd", "VD", 1.0, 0.0)),
     # XKF2.VWN/VWE (wind velocity, towards) -> wind_speed, wind_dir_to; RCOU.Cn -> the PWM maps
 }
 #: signals with more than one message, in order of preference
-ORDER = {"airspeed": ["ARSP", "ASP2"], "alt": ["POS", "GPS"], "throttle": ["CTUN", "RCOU"]}
+#: (RATE, the attitude controller's rates, is not logged in ArduPlane's fixed-wing modes: the body rates
+#: come from IMU's gyro there, as ATTITUDE.rollspeed is the AHRS gyro)
+ORDER = {"airspeed": ["ARSP", "ASP2"], "alt": ["POS", "GPS"], "throttle": ["CTUN", "RCOU"],
+         **dict.fromkeys(("p", "q", "r"), ["RATE", "IMU"])}
 #: newer RPM logs: one record per sensor, ``I`` and ``RPM`` (rev/min)
 RPM_NEW = ("engine_speed", "RPM", 1 / 60, 0.0)
 #: SERVOn_FUNCTION values (ArduPilot SRV_Channel::Aux_servo_function_t)

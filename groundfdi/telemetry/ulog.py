@@ -52,7 +52,7 @@ TABLE: dict[str, tuple[Row, ...]] = {
     "vehicle_angular_velocity": tuple((s, f"xyz[{i}]", 1.0, 0.0) for i, s in enumerate("pqr")),
     "rpm": (("engine_speed", "indicated_frequency_rpm", 1 / 60, 0.0), ("engine_speed", "rpm_estimate", 1 / 60, 0.0)),
     "vehicle_air_data": (("press_abs", "baro_pressure_pa", 1.0, 0.0), ("temperature", "baro_temp_celcius", 1.0, 273.15),
-                         ("alt", "baro_alt_meter", 1.0, 0.0)),
+                         ("temperature", "ambient_temperature", 1.0, 273.15), ("alt", "baro_alt_meter", 1.0, 0.0)),
     "airflow_aoa": (("aoa", "aoa_rad", 1.0, 0.0),),
     "airflow_slip": (("ssa", "slip_rad", 1.0, 0.0),),
     "vehicle_attitude_setpoint": (("roll_cmd", "roll_body", 1.0, 0.0),),
@@ -161,7 +161,9 @@ def _euler(data: dict[str, np.ndarray], q: str) -> np.ndarray | None:
 
 def _computed(name: str, data: dict[str, np.ndarray], tm: TelemetryMap, params: dict[str, float],
               cols: dict[str, np.ndarray], fields: dict[str, str], log: OnboardLog) -> None:
-    if name == "vehicle_attitude" and (ypr := _euler(data, "q")) is not None:
+    if name in ("vehicle_gps_position", "sensor_gps") and "course" in cols:
+        cols["course"] = cols["course"] % (2 * np.pi)  # PX4 -pi..pi; GPS_RAW_INT's cog is 0..360 deg
+    elif name == "vehicle_attitude" and (ypr := _euler(data, "q")) is not None:
         cols["roll"], cols["pitch"], cols["yaw"] = ypr[:, 2], ypr[:, 1], ypr[:, 0]
         for s in ("roll", "pitch", "yaw"):
             fields[s] = "vehicle_attitude.q"
