@@ -1,7 +1,7 @@
 """Onboard-log replay throughput: groundfdi replay of a .bin / .ulg vs the bare DFReader / pyulog
 parse of the same file, in the same run.
 
-    python benchmarks/onboard_throughput.py [--minutes 30] [--repeat 3] [--update-docs]
+    python benchmarks/onboard_throughput.py [--minutes 30] [--repeat 3] [--before DIR] [--update-docs]
 
 Writes the engine airframe's simulated flight (banshee_nominal, repeated end to end with the
 boot clock running on, to ``--minutes``) as a DataFlash and a ULog file, then times, best of
@@ -13,14 +13,21 @@ boot clock running on, to ``--minutes``) as a DataFlash and a ULog file, then ti
   reading, the mapping table, decimation, the aircraft's bookkeeping, health and alarms;
 - groundfdi, full profile: ``replay(path, airframe="banshee")`` (health and airspeed).
 
+``--before DIR``: the same two replays with the code of a checkout at DIR (``git archive main | tar
+-x -C DIR``), in a subprocess with ``PYTHONPATH=DIR``, best of ``--repeat`` too: before and after in
+the same run, on the same files.
+
 Goal: the health-only replay within 1.5x of the bare parse.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
 import platform
 import struct
+import subprocess
 import sys
 import tempfile
 from pathlib import Path
@@ -53,6 +60,30 @@ def pyulog_parse(path: Path) -> int:
     return sum(len(d.data["timestamp"]) for d in ULog(str(path)).data_list)
 
 
+#: run in a checkout's own interpreter path: its replay of LOG (health profile, then banshee), best of N
+BEFORE = """
+import json, sys, time
+from groundfdi.replay import replay
+log, prof, n = sys.argv[1], sys.argv[2], int(sys.argv[3])
+out = {}
+for key, af in (("health", prof), ("full", "banshee")):
+    best = float("inf")
+    for _ in range(n):
+        t0 = time.perf_counter()
+        r = replay(log, airframe=af)
+        best = min(best, time.perf_counter() - t0)
+    out[key] = best
+print(json.dumps(out))
+"""
+
+
+def before_times(checkout: Path, log: Path, prof: str, repeat: int) -> dict[str, float]:
+    env = {**os.environ, "PYTHONPATH": str(checkout)}
+    out = subprocess.run([sys.executable, "-c", BEFORE, str(log), prof, str(repeat)], cwd=checkout, env=env,
+                         capture_output=True, text=True, check=True).stdout
+    return json.loads(out.strip().splitlines()[-1])
+
+
 def long_tlog(tmp: Path, minutes: float) -> Path:
     """banshee_nominal end to end until ``minutes``; each copy's record and boot times shifted on."""
     one, _ = simulate("banshee_nominal", tmp / "one.tlog")
@@ -82,6 +113,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--minutes", type=float, default=30.0)
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--before", type=Path, default=None, help="a checkout to time the same replays with")
     ap.add_argument("--update-docs", action="store_true")
     a = ap.parse_args()
     lines = []
@@ -98,23 +130,27 @@ def main() -> None:
             t_full, res_full = best_of(a.repeat, lambda log=log: replay(log, airframe="banshee"))
             dur = res.report["duration_s"]
             ratios[kind] = t_health / t_base
+            fed = res.report["read_stats"].get("consumed", res.report["messages"])
             per_sample = t_health / max(1, res.report["messages"]) * 1e6
+            alarms = sum(1 for e in res_full.events if e["state"] == "raised" and e["severity"] != "info")
             lines += [
                 f"- {kind} ({suf}): {dur / 60:.0f} min, {n} records, {log.stat().st_size / 1e6:.1f} MB; "
                 f"bare parse ({what}) {t_base:.2f} s",
                 f"  - replay, health only: {t_health:.2f} s, {dur / t_health:.0f}x real time, "
                 f"**{t_health / t_base:.2f}x the parse** (goal <= 1.5)",
                 f"  - replay, full profile (health + airspeed): {t_full:.2f} s, {dur / t_full:.0f}x real time, "
-                f"{t_full / t_base:.2f}x the parse; alarms: "
-                f"{sum(1 for e in res_full.events if e['state'] == 'raised' and e['severity'] != 'info')}",
-                f"  - health-only replay, all of it (reading included) / samples: {per_sample:.1f} µs "
-                f"({res.report['messages']} samples after thinning); most of it is the aircraft's per-sample "
-                "path (range check, store, rate, pipeline steps), the same as a tlog's",
+                f"{t_full / t_base:.2f}x the parse; alarms: {alarms}",
+                f"  - health only: {res.report['messages']} samples after thinning, {fed} of them fed to the "
+                f"aircraft (what a pipeline reads); {per_sample:.1f} µs a sample, reading included",
             ]
-    lines.append(f"- pyulog parses each topic into numpy arrays at once, DFReader builds one Python object per "
-                 f"record: health-only replay is {ratios['dataflash']:.2f}x DFReader's parse and "
-                 f"{ratios['ulog']:.2f}x pyulog's; against pyulog's the per-sample path alone is beyond the 1.5x "
-                 "goal (it would need the aircraft itself vectorised)")
+            if a.before is not None:
+                b = before_times(a.before, log, prof, a.repeat)
+                lines.append(f"  - before (`{a.before.name}`, same files, same run): health only {b['health']:.2f} s "
+                             f"= {b['health'] / t_base:.2f}x the parse, full profile {b['full']:.2f} s = "
+                             f"{b['full'] / t_base:.2f}x")
+    lines.append(f"- health-only replay: {ratios['dataflash']:.2f}x DFReader's parse, {ratios['ulog']:.2f}x "
+                 "pyulog's (pyulog parses each topic into arrays at once; DFReader builds one object per record, "
+                 "which groundfdi's DataFlash reader skips: it unpacks the mapped messages from DFReader's index)")
     lines.append(f"- machine: {platform.processor() or platform.machine()}, Python {platform.python_version()}, "
                  f"best of {a.repeat}")
     print("\n".join(lines))
@@ -122,7 +158,8 @@ def main() -> None:
         from _docs import update_section
 
         update_section("onboard-log replay throughput (issue 16)", "\n".join(lines),
-                       "python benchmarks/onboard_throughput.py --update-docs")
+                       "python benchmarks/onboard_throughput.py --update-docs"
+                       + (f" --before {a.before}" if a.before is not None else ""))
 
 
 if __name__ == "__main__":

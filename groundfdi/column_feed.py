@@ -155,11 +155,12 @@ def link_counts(cols: Columns) -> tuple[dict[str, int], dict[str, float], dict[s
     return counts, last, interval
 
 
-def feed(ac: Aircraft, cols: Columns, t0: float, sink: Callable[[list[Event]], None] | None = None) -> None:
-    """Run ``plan`` on aircraft ``ac`` (its own state: this is ``Aircraft.handle_columns``)."""
+def feed(ac: Aircraft, cols: Columns, t0: float, sink: Callable[[list[Event]], None] | None = None) -> int:
+    """Run ``plan`` on aircraft ``ac`` (its own state: this is ``Aircraft.handle_columns``); returns
+    how many samples it fed."""
     n = len(cols)
     if not n:
-        return
+        return 0
     needs = {s for g in ac.gates.values() for s in g.needs}
     pl = plan(cols, ac.pipelines, ac._ticked, ac._by_trigger, needs, ac._next_tick)
     sig = ac.sig
@@ -210,3 +211,4 @@ def feed(ac: Aircraft, cols: Columns, t0: float, sink: Callable[[list[Event]], N
     link.last_heard = ac.t = tl[-1]
     ac.t_rel = tl[-1] - t0
     ac._next_tick = pl.next_tick
+    return len(pl.kept)

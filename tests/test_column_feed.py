@@ -24,13 +24,14 @@ from groundfdi.telemetry.tlog import tlog_records
 LOGS = Path(__file__).resolve().parent.parent / "replay_logs"
 
 
-def per_sample(self: Aircraft, cols, t0, sink=None) -> None:
+def per_sample(self: Aircraft, cols, t0, sink=None) -> int:
     """The reference: every fed sample through ``handle_samples``."""
     for t, src, updates in cols.samples():
         evs = self.handle_samples(src, t, updates, t - t0)
         if evs and sink is not None:
             sink(evs)
     self.link.out_of_order += cols.out_of_order
+    return len(cols)
 
 
 def both(monkeypatch, path: Path, airframe: str):
