@@ -46,10 +46,14 @@ def test_regenerated_bit_for_bit(tmp_path, name):
 def test_onboard_logs_are_their_tlog_rewritten_bit_for_bit(tmp_path, file):
     """``simulate NAME --out NAME.bin`` writes the scenario's tlog bytes as an onboard log; the kept
     tlog is bit for bit the simulator's, so rewriting it must give the kept onboard log."""
-    from groundfdi.sim.onboard_logs import tlog_to_onboard
+    import json
+
+    from groundfdi.sim.onboard_logs import onboard_span, tlog_to_onboard
 
     kind = {".bin": "dataflash", ".ulg": "ulog"}[Path(file).suffix]
-    out = tlog_to_onboard(LOGS / file.replace(Path(file).suffix, ".tlog"), tmp_path / file, kind, 3, "IAS")
+    until = onboard_span(json.loads(truth_path(LOGS / file).read_text())["faults"])
+    out = tlog_to_onboard(LOGS / file.replace(Path(file).suffix, ".tlog"), tmp_path / file, kind, 3, "IAS",
+                          until_s=until)
     assert out.read_bytes() == (LOGS / file).read_bytes()
 
 

@@ -142,22 +142,24 @@ def simulate(name: str, out: str | Path, seed: int | None = None,
     if onboard is None:
         out.write_bytes(buf.getvalue())
     else:  # the same flight as the autopilot would log it
-        _write_onboard(buf.getvalue(), out, onboard, sorted(emitters)[0] if emitters else 1)
+        _write_onboard(buf.getvalue(), out, onboard, sorted(emitters)[0] if emitters else 1,
+                       [f.to_dict() for f in faults])
     tp = truth_path(out)
     write_truth(tp, faults, {"scenario": name, "seed": scen.seed if seed is None else seed,
                              **extra})
     return out, tp
 
 
-def _write_onboard(tlog: bytes, out: Path, kind: str, sysid: int) -> None:
+def _write_onboard(tlog: bytes, out: Path, kind: str, sysid: int, faults: list[dict[str, Any]]) -> None:
+    """The flight as its autopilot would log it, until past its last fault (``onboard_span``)."""
     import tempfile
 
     from ..profile import load_monitor_config, load_profile
-    from .onboard_logs import tlog_to_onboard
+    from .onboard_logs import onboard_span, tlog_to_onboard
 
     name, _ = load_monitor_config(None).profile_for(sysid, "FIXED_WING")
     kind_of_airspeed = load_profile(name).telemetry.airspeed_kind if name else "IAS"
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d) / "flight.tlog"
         tmp.write_bytes(tlog)
-        tlog_to_onboard(tmp, out, kind, sysid, kind_of_airspeed)
+        tlog_to_onboard(tmp, out, kind, sysid, kind_of_airspeed, until_s=onboard_span(faults))

@@ -28,7 +28,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from ..atmosphere import ias_from_tas, isa_density, tas_from_ias
 from ..telemetry.clock import boot_time
-from ..telemetry.onboard import ULOG_MAGIC
+from ..telemetry.onboard import ULOG_MAGIC, Decimator
 from ..telemetry.tlog import tlog_records
 
 _DF_TYPES = {"b": "b", "B": "B", "h": "h", "H": "H", "i": "i", "I": "I", "f": "f", "d": "d", "n": "4s",
@@ -38,6 +38,24 @@ NAN = float("nan")
 CHANNELS = 4
 GPS_EPOCH_UNIX = 315_964_800  # 1980-01-06, GPS week 0
 LEAP_SECONDS = 18  # GPS - UTC since 2017
+#: ArduPlane writes CTUN in its 25 Hz logging task (ArduPlane/Plane.cpp ``update_logging25``)
+CTUN_HZ = 25.0
+#: an onboard copy of a flight with faults runs this long past the last one's detection window
+#: (time for a late or wrongly isolated alarm to show), and at least this long past a fault's end
+AFTER_DETECTION_S = 20.0
+AFTER_END_S = 10.0
+
+
+def onboard_span(faults: list[dict[str, Any]]) -> float | None:
+    """Seconds since the first record an onboard copy of a flight with truth ``faults`` (the truth
+    file's dicts) is written for (``simulate``: the onboard logs of replay_logs stay small); None:
+    the whole flight (no fault)."""
+    ends = []
+    for f in faults:
+        ends.append(f["t_start"] + f.get("detect_within_s", 60.0) + AFTER_DETECTION_S)
+        if f.get("t_end") is not None:
+            ends.append(f["t_end"] + AFTER_END_S)
+    return max(ends) if ends else None
 
 
 class DataFlashWriter:
@@ -195,6 +213,7 @@ class _Converter:
         self.roll_cmd = NAN
         self.unix = 0.0  # the record time of the message being converted (GPS week and ms)
         self.quats: deque[tuple[float, float, float, float]] = deque()  # the ATTITUDEs', in order (ULog)
+        self.ctun = Decimator({"CTUN": CTUN_HZ})
         if kind == "dataflash":
             self.df = DataFlashWriter()
             for unit_id, label in _DF_UNITS.items():
@@ -249,7 +268,8 @@ class _Converter:
             w("RATE", us, *(math.degrees(x) for x in (m.rollspeed, m.pitchspeed, m.yawspeed)))
         elif t == "VFR_HUD":
             w("ARSP", us, 0, self.airspeed(m.airspeed)[0], self.press_diff, self.temp_c)
-            w("CTUN", us, NAN, float(m.throttle))
+            if self.ctun.keep("CTUN", us * 1e-6):
+                w("CTUN", us, NAN, float(m.throttle))
         elif t == "NAV_CONTROLLER_OUTPUT":
             w("CTUN", us, m.nav_roll, NAN)
         elif t == "GPS_RAW_INT":
@@ -310,13 +330,17 @@ class _Converter:
 
 
 def tlog_to_onboard(tlog: str | Path, out: str | Path, kind: str, sysid: int = 1, airspeed_kind: str = "IAS",
-                    params: dict[str, float] | None = None, banner: str | None = None) -> Path:
+                    params: dict[str, float] | None = None, banner: str | None = None,
+                    until_s: float | None = None) -> Path:
     """Write aircraft ``sysid``'s messages of a (simulated, clean) tlog as an onboard log of ``kind``
-    ("dataflash" or "ulog"); the log starts at the boot time of the tlog's first record. ``params``
-    are logged besides the system id (and MAV_TYPE = fixed wing in a ULog), ``banner`` replaces
-    the DataFlash firmware message ("ArduPlane V4.5.7 (simulated)")."""
+    ("dataflash" or "ulog"); the log starts at the boot time of the tlog's first record and ends
+    ``until_s`` after it (None: with the tlog). ``params`` are logged besides the system id (and
+    MAV_TYPE = fixed wing in a ULog), ``banner`` replaces the DataFlash firmware message
+    ("ArduPlane V4.5.7 (simulated)")."""
     parser = mavlink2.MAVLink(None)
     recs = tlog_records(tlog)
+    if until_s is not None and recs:
+        recs = [(t, f) for t, f in recs if t - recs[0][0] <= until_s]
     msgs = [(t, parser.decode(bytearray(f))) for t, f in recs]
     msgs = [(t, m) for t, m in msgs if m.get_srcSystem() == sysid]
     first_t = msgs[0][0] if msgs else 0.0
