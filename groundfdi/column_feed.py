@@ -54,6 +54,14 @@ def tick_positions(t: np.ndarray, next_tick: float) -> tuple[list[int], float]:
     after the due time, or far before it: a clock step), and the due time after the last."""
     out = []
     nt = next_tick
+    if t.size and nt - TICK_BACK_S <= t[0] and (t.size < 2 or bool(np.all(np.diff(t) >= 0))):
+        # time never goes back: each tick is the first sample at or after the due time
+        i = int(np.searchsorted(t, nt, side="left"))
+        while i < t.size:
+            out.append(i)
+            nt = float(t[i]) + TICK_S
+            i = int(np.searchsorted(t, nt, side="left"))
+        return out, nt
     back = TICK_BACK_S
     for i, x in enumerate(t.tolist()):
         if x >= nt or x < nt - back:

@@ -190,3 +190,24 @@ def test_health_reads_only_what_it_declares():
         sig.time["airspeed"] = sig.time["groundspeed"] = min(t, 12.0)
         health.step(float(t), sig)
     assert seen and seen <= set(health.reads)
+
+
+def test_ticks_of_a_time_ordered_log_are_the_sample_by_sample_ticks():
+    """The searchsorted path for time that never goes back gives the loop's ticks (the loop is what
+    ``Aircraft._apply`` does per sample)."""
+    from groundfdi.column_feed import tick_positions
+
+    rng = np.random.default_rng(2)
+    t = np.cumsum(rng.exponential(0.07, 3000))
+    t[500:520] = t[500]  # equal times
+    fast, nt = tick_positions(t, -math.inf)
+    shuffled = t.copy()
+    shuffled[[10, 11]] = shuffled[[11, 10]]  # one step back: the loop
+    slow, _ = tick_positions(shuffled, -math.inf)
+    ref, due = [], -math.inf
+    for i, x in enumerate(t.tolist()):
+        if x >= due or x < due - 2.0:
+            due = x + 1.0
+            ref.append(i)
+    assert fast == ref and nt == due and len(ref) > 100
+    assert slow[:1] == [0] and len(slow) == len(ref)

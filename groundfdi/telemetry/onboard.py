@@ -191,8 +191,10 @@ def prepare(topics: dict[str, Topic], design_hz: dict[str, float], order: dict[s
     for name, tp in list(topics.items()):
         topics[name], n = in_order(tp)
         late += n
-    dec = Decimator(source_rates({k: tp.signals for k, tp in topics.items()}, design_hz))
-    keep = {name: dec.mask(name, tp.t) for name, tp in topics.items()}
+    rates = source_rates({k: tp.signals for k, tp in topics.items()}, design_hz)
+    dec = Decimator(rates)
+    keep = {name: dec.mask(name, tp.t) if _faster(tp.t, rates.get(name)) else np.ones(tp.t.size, dtype=bool)
+            for name, tp in topics.items()}
     for sig, srcs in order.items():
         present = [k for k in srcs if k in topics and sig in topics[k].signals]
         for i, name in enumerate(present[1:], 1):
@@ -226,6 +228,12 @@ def prepare(topics: dict[str, Topic], design_hz: dict[str, float], order: dict[s
         log.stats["out_of_order"] = late
     log.columns = build(topics, dropped, late)
     return log.columns.samples()
+
+
+def _faster(t: np.ndarray, hz: float | None) -> bool:
+    """Whether any interval of ``t`` is shorter than ``1 / hz``: else ``Decimator`` keeps every sample
+    (each is at or after its due time) and need not look at them one by one."""
+    return hz is not None and hz > 0 and t.size > 1 and bool(np.diff(t).min() < 1.0 / hz)
 
 
 def _fed(counts: dict[tuple[str, str], int], names: dict[tuple[str, str], str]) -> dict[str, str]:
