@@ -220,15 +220,15 @@ class Aircraft:
         self.t = t
         return self._apply(source, t, updated, t_rel, [])
 
-    def handle_columns(self, cols: Columns, t0: float,
-                       sink: Callable[[list[Event]], None] | None = None) -> int:
+    def handle_columns(self, cols: Columns, t0: float, sink: Callable[[list[Event]], None] | None = None,
+                       progress: Callable[[int], None] | None = None) -> int:
         """An onboard log read whole (``telemetry.columns.Columns``): the same events as
         ``handle_samples`` on each of its samples, but only the samples a pipeline consumes are
         stored and stepped (``column_feed``); the link counters come from the whole columns.
         ``sink`` gets each step's events as they come. Returns how many samples were fed."""
         from .column_feed import feed
 
-        return feed(self, cols, t0, sink)
+        return feed(self, cols, t0, sink, progress)
 
     def _apply(self, mtype: str, t: float, updated: list[tuple[str, float]], t_rel: float,
                events: list[Event]) -> list[Event]:

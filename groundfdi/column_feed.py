@@ -39,6 +39,8 @@ if TYPE_CHECKING:
 #: the aircraft's tick: a tick falls due this long after the last; one this far behind it restarts
 TICK_S = 1.0
 TICK_BACK_S = 2.0
+#: samples between two progress reports
+PROGRESS_EVERY = 0x4000
 
 
 @dataclass
@@ -163,9 +165,10 @@ def link_counts(cols: Columns) -> tuple[dict[str, int], dict[str, float], dict[s
     return counts, last, interval
 
 
-def feed(ac: Aircraft, cols: Columns, t0: float, sink: Callable[[list[Event]], None] | None = None) -> int:
+def feed(ac: Aircraft, cols: Columns, t0: float, sink: Callable[[list[Event]], None] | None = None,
+         progress: Callable[[int], None] | None = None) -> int:
     """Run ``plan`` on aircraft ``ac`` (its own state: this is ``Aircraft.handle_columns``); returns
-    how many samples it fed."""
+    how many samples it fed. ``progress(i)`` hears, now and then, how far in the log it is."""
     n = len(cols)
     if not n:
         return 0
@@ -186,7 +189,11 @@ def feed(ac: Aircraft, cols: Columns, t0: float, sink: Callable[[list[Event]], N
     names, tl = cols.names, cols.t.tolist()
     rej_at, rej_sig = cols.rejected_at.tolist(), cols.rejected_sig
     r, nr = 0, len(rej_at)
+    tell = PROGRESS_EVERY if progress is not None else n
     for i, (j, vals, ok), fired in zip(pl.kept, data, pl.fires, strict=True):
+        if i >= tell and progress is not None:
+            progress(i)
+            tell = i + PROGRESS_EVERY
         while r < nr and rej_at[r] <= i:
             s = rej_sig[r]
             rejected[s] = rejected.get(s, 0) + 1

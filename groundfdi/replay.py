@@ -174,7 +174,8 @@ def _replay_onboard(log_path: str | Path, kind: str, router: Router, record_seri
     wall0 = time.perf_counter()
     if ac is not None and log.columns is not None:
         cols = log.columns
-        log.stats["consumed"] = ac.handle_columns(cols, t0, (lambda evs: _to_sinks(evs, sinks)) if sinks else None)
+        log.stats["consumed"] = ac.handle_columns(cols, t0, (lambda evs: _to_sinks(evs, sinks)) if sinks else None,
+                                                  progress)
         n = len(cols)
         if n:
             last = float(cols.t[-1])

@@ -24,7 +24,7 @@ from groundfdi.telemetry.tlog import tlog_records
 LOGS = Path(__file__).resolve().parent.parent / "replay_logs"
 
 
-def per_sample(self: Aircraft, cols, t0, sink=None) -> int:
+def per_sample(self: Aircraft, cols, t0, sink=None, progress=None) -> int:
     """The reference: every fed sample through ``handle_samples``."""
     for t, src, updates in cols.samples():
         evs = self.handle_samples(src, t, updates, t - t0)
