@@ -211,3 +211,11 @@ def test_ticks_of_a_time_ordered_log_are_the_sample_by_sample_ticks():
             ref.append(i)
     assert fast == ref and nt == due and len(ref) > 100
     assert slow[:1] == [0] and len(slow) == len(ref)
+
+
+def test_progress_is_reported_while_feeding(tmp_path):
+    calls: list[int] = []
+    res = replay(LOGS / "banshee_step.ulg", airframe=health_only(tmp_path, "banshee"), progress=calls.append)
+    n = res.report["messages"]
+    assert n > 16384 and len(calls) >= 2 and calls == sorted(calls) and calls[-1] == n
+    assert 0 < res.report["read_stats"]["consumed"] < n
