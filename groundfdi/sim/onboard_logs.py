@@ -38,8 +38,10 @@ NAN = float("nan")
 CHANNELS = 4
 GPS_EPOCH_UNIX = 315_964_800  # 1980-01-06, GPS week 0
 LEAP_SECONDS = 18  # GPS - UTC since 2017
-#: ArduPlane writes CTUN in its 25 Hz logging task (ArduPlane/Plane.cpp ``update_logging25``)
+#: ArduPlane writes CTUN in its 25 Hz logging task (ArduPlane/Plane.cpp ``update_logging25``); PX4's
+#: default logger takes vehicle_thrust_setpoint every 20 ms (src/modules/logger/logged_topics.cpp)
 CTUN_HZ = 25.0
+THRUST_SETPOINT_HZ = 50.0
 #: an onboard copy of a flight with faults runs this long past the last one's detection window
 #: (time for a late or wrongly isolated alarm to show), and at least this long past a fault's end
 AFTER_DETECTION_S = 20.0
@@ -213,7 +215,7 @@ class _Converter:
         self.roll_cmd = NAN
         self.unix = 0.0  # the record time of the message being converted (GPS week and ms)
         self.quats: deque[tuple[float, float, float, float]] = deque()  # the ATTITUDEs', in order (ULog)
-        self.ctun = Decimator({"CTUN": CTUN_HZ})
+        self.thin = Decimator({"CTUN": CTUN_HZ, "vehicle_thrust_setpoint": THRUST_SETPOINT_HZ})
         if kind == "dataflash":
             self.df = DataFlashWriter()
             for unit_id, label in _DF_UNITS.items():
@@ -268,7 +270,7 @@ class _Converter:
             w("RATE", us, *(math.degrees(x) for x in (m.rollspeed, m.pitchspeed, m.yawspeed)))
         elif t == "VFR_HUD":
             w("ARSP", us, 0, self.airspeed(m.airspeed)[0], self.press_diff, self.temp_c)
-            if self.ctun.keep("CTUN", us * 1e-6):
+            if self.thin.keep("CTUN", us * 1e-6):
                 w("CTUN", us, NAN, float(m.throttle))
         elif t == "NAV_CONTROLLER_OUTPUT":
             w("CTUN", us, m.nav_roll, NAN)
@@ -301,7 +303,8 @@ class _Converter:
             w("vehicle_angular_velocity", us, m.rollspeed, m.pitchspeed, m.yawspeed)
         elif t == "VFR_HUD":
             w("airspeed", us, *self.airspeed(m.airspeed), self.temp_c, 1.0)
-            w("vehicle_thrust_setpoint", us, m.throttle * 0.01, 0.0, 0.0)
+            if self.thin.keep("vehicle_thrust_setpoint", us * 1e-6):
+                w("vehicle_thrust_setpoint", us, m.throttle * 0.01, 0.0, 0.0)
         elif t == "NAV_CONTROLLER_OUTPUT":
             w("vehicle_attitude_setpoint", us, math.radians(m.nav_roll))
         elif t == "GPS_RAW_INT":
