@@ -67,6 +67,7 @@ class HealthPipeline(Pipeline):
             req.extend(getattr(cls, "required_signals", ()))
         self._required = tuple(dict.fromkeys(req))
         self._flight_speed = profile.airframe.in_flight_speed
+        self._frozen_names = {n: (FROZEN_FAULT.get(n, f"{n}_frozen"), f"frozen_{n}_s") for n in params.frozen_signals}
         self._frozen_ref: dict[str, tuple[float, float]] = {}  # signal -> (value, since)
         self._rej_hist: dict[str, deque[tuple[float, int]]] = {}
         self._rej_last: dict[str, int] = {}
@@ -106,12 +107,14 @@ class HealthPipeline(Pipeline):
                 frozen_for = 0.0
             else:
                 frozen_for = t - ref[1]
-            self.series[f"frozen_{name}_s"] = frozen_for
+            fault, key = self._frozen_names[name]
+            self.series[key] = frozen_for
             frozen = frozen_for >= p.frozen_after_s
+            # (the words only where an alarm can say them: a cleared alarm says its raising verdict's)
             out.append(Verdict(
-                FROZEN_FAULT.get(name, f"{name}_frozen"), name, frozen, "critical",
-                f"{name} frozen at {v:.2f} for {frozen_for:.0f} s in flight",
-                short=f"{name} FROZEN {v:.1f}",
+                fault, name, frozen, "critical",
+                f"{name} frozen at {v:.2f} for {frozen_for:.0f} s in flight" if frozen else "",
+                short=f"{name} FROZEN {v:.1f}" if frozen else "",
                 estimate={"kind": "frozen", "value": v}, evidence={"frozen_s": frozen_for}))
         return out
 
