@@ -23,6 +23,7 @@ most of that is known in advance, per column, with numpy; ``plan`` works out, fo
 
 from __future__ import annotations
 
+import gc
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -104,25 +105,23 @@ def plan(cols: Columns, pipelines: list[Pipeline], ticked: list[Pipeline],
             code[pos[j]] = bits
             step[pos[j][bits > 0]] = True
     steps = np.flatnonzero(step)
-    cache: dict[tuple[int, int, bool], tuple[Pipeline, ...]] = {}
-    fires_at: dict[int, tuple[Pipeline, ...]] = {}
-    src = cols.src
-    for i, j, k, tk in zip(steps.tolist(), src[steps].tolist(), code[steps].tolist(), tick[steps].tolist(),
-                           strict=True):
-        key = (j, k, tk)
-        f = cache.get(key)
-        if f is None:
-            fired: list[Pipeline] = []
-            sigs = cols.topics[j].signals
-            for b, c in enumerate(trig_cols[j]):
-                if k >> b & 1:
-                    for p in by_trigger[sigs[c]]:
-                        if p not in fired:
-                            fired.append(p)
-            if tk:
-                fired += [p for p in ticked if p not in fired]
-            f = cache[key] = tuple(fired)
-        fires_at[i] = f
+    # one pipeline tuple per kind of step (source, valid trigger columns, tick): few kinds, many steps
+    kinds, kind_of = np.unique((code[steps] * 2 + tick[steps]) * len(cols.names) + cols.src[steps],
+                               return_inverse=True)
+    fires: list[tuple[Pipeline, ...]] = []
+    for key in kinds.tolist():
+        j, rest = key % len(cols.names), key // len(cols.names)
+        k, tk = rest >> 1, rest & 1
+        fired: list[Pipeline] = []
+        sigs = cols.topics[j].signals
+        for b, c in enumerate(trig_cols[j]):
+            if k >> b & 1:
+                for p in by_trigger[sigs[c]]:
+                    if p not in fired:
+                        fired.append(p)
+        if tk:
+            fired += [p for p in ticked if p not in fired]
+        fires.append(tuple(fired))
     # what must be fed: the steps, the last value of each read signal before each step, every
     # value of a signal a rate gate measures
     keep = step.copy()
@@ -130,10 +129,9 @@ def plan(cols: Columns, pipelines: list[Pipeline], ticked: list[Pipeline],
     for s in exact:
         keep[at[s]] = True
     for p in pipelines:
-        sp = np.array([i for i, f in fires_at.items() if p in f], dtype=np.int64)
+        sp = steps[np.array([p in f for f in fires], dtype=bool)[kind_of]]
         if not sp.size:
             continue
-        sp.sort()
         reads = p.reads
         for s in (at if reads is None else reads):
             ps = at.get(s)
@@ -141,9 +139,11 @@ def plan(cols: Columns, pipelines: list[Pipeline], ticked: list[Pipeline],
                 continue
             k = np.searchsorted(ps, sp, side="right") - 1
             keep[ps[k[k >= 0]]] = True
-    kept = np.flatnonzero(keep).tolist()
-    empty: tuple[Pipeline, ...] = ()
-    return Plan(kept, [fires_at.get(i, empty) for i in kept], exact, nt)
+    kept = np.flatnonzero(keep)
+    kind = np.full(n, len(fires), dtype=np.int64)  # (the last: no step)
+    kind[steps] = kind_of
+    table = [*fires, ()]
+    return Plan(kept.tolist(), [table[k] for k in kind[kept].tolist()], exact, nt)
 
 
 def link_counts(cols: Columns) -> tuple[dict[str, int], dict[str, float], dict[str, float]]:
@@ -172,6 +172,18 @@ def feed(ac: Aircraft, cols: Columns, t0: float, sink: Callable[[list[Event]], N
     n = len(cols)
     if not n:
         return 0
+    collecting = gc.isenabled()
+    gc.disable()  # (the loop makes many small objects and no cycle: the collector would only re-scan the heap)
+    try:
+        return _feed(ac, cols, t0, sink, progress)
+    finally:
+        if collecting:
+            gc.enable()
+
+
+def _feed(ac: Aircraft, cols: Columns, t0: float, sink: Callable[[list[Event]], None] | None,
+          progress: Callable[[int], None] | None) -> int:
+    n = len(cols)
     needs = {s for g in ac.gates.values() for s in g.needs}
     pl = plan(cols, ac.pipelines, ac._ticked, ac._by_trigger, needs, ac._next_tick)
     sig = ac.sig
