@@ -22,9 +22,9 @@ def test_manifest_matches_the_folder_and_sizes():
     onboard = [n for n in manifest() if "." in n]
     assert sorted(onboard) == sorted(p.name for p in LOGS.iterdir() if p.suffix in (".bin", ".ulg"))
     for n in onboard:
-        assert (LOGS / n).stat().st_size <= 1_000_000, n
+        assert (LOGS / n).stat().st_size <= 900_000, n
         assert truth_path(LOGS / n).is_file(), n
-    assert sum((LOGS / n).stat().st_size for n in onboard) <= 6_000_000
+    assert sum((LOGS / n).stat().st_size for n in onboard) <= 4_000_000
     total = 0
     for n in names:
         size = (LOGS / f"{n}.tlog").stat().st_size
