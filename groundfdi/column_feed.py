@@ -75,9 +75,7 @@ def tick_positions(t: np.ndarray, next_tick: float) -> tuple[list[int], float]:
 
 def _split(cols: Columns) -> list[np.ndarray]:
     """Merged positions of each source's rows, in row order."""
-    order = np.argsort(cols.src, kind="stable")
-    bounds = np.cumsum(np.bincount(cols.src, minlength=len(cols.names)))[:-1]
-    return np.split(order, bounds)
+    return [cols.positions(j) for j in range(len(cols.names))]
 
 
 def plan(cols: Columns, pipelines: list[Pipeline], ticked: list[Pipeline],
@@ -196,8 +194,10 @@ def _feed(ac: Aircraft, cols: Columns, t0: float, sink: Callable[[list[Event]], 
     for j, tp in enumerate(cols.topics):  # the kept rows' values and valid flags, as lists
         sel = np.flatnonzero(ksrc == j)
         rows = krow[sel]
-        for q, v, ok in zip(sel.tolist(), tp.values[rows].tolist(), cols.valid[j][rows].tolist(), strict=True):
-            data[q] = (j, v, ok)
+        ok = cols.valid[j][rows]
+        oks = [None] * rows.size if ok.all() else ok.tolist()  # None: every value of the row valid
+        for q, v, o in zip(sel.tolist(), tp.values[rows].tolist(), oks, strict=True):
+            data[q] = (j, v, o)
     names, tl = cols.names, cols.t.tolist()
     rej_at, rej_sig = cols.rejected_at.tolist(), cols.rejected_sig
     r, nr = 0, len(rej_at)
@@ -212,7 +212,7 @@ def _feed(ac: Aircraft, cols: Columns, t0: float, sink: Callable[[list[Event]], 
             r += 1
         t, name = tl[i], names[j]
         for c, s, exact in spec[j]:
-            if ok[c]:
+            if ok is None or ok[c]:
                 if exact:
                     store(s, vals[c], t, name)
                 else:

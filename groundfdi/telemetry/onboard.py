@@ -214,7 +214,9 @@ def prepare(topics: dict[str, Topic], design_hz: dict[str, float], order: dict[s
     for name, tp in list(topics.items()):
         if "alt" in tp.signals and "rho" not in tp.signals:
             alt = tp.values[:, tp.signals.index("alt")]
-            rho = np.array([isa_density(a) if a == a else math.nan for a in alt.tolist()])
+            rho = np.full(alt.size, math.nan)
+            has = np.flatnonzero(~np.isnan(alt))  # (a blanked fallback altitude has no density either)
+            rho[has] = [isa_density(a) for a in alt[has].tolist()]
             topics[name] = tp = Topic(tp.t, [*tp.signals, "rho"], tp.fields, np.column_stack([tp.values, rho]),
                                       tp.order)
         for j, sig in enumerate(tp.signals):
