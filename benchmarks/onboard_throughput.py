@@ -30,6 +30,7 @@ import struct
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -67,14 +68,25 @@ from groundfdi.replay import replay
 log, prof, n = sys.argv[1], sys.argv[2], int(sys.argv[3])
 out = {}
 for key, af in (("health", prof), ("full", "banshee")):
-    best = float("inf")
+    best = cpu = float("inf")
     for _ in range(n):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         r = replay(log, airframe=af)
-        best = min(best, time.perf_counter() - t0)
-    out[key] = best
+        best, cpu = min(best, time.perf_counter() - t0), min(cpu, time.process_time() - c0)
+    out[key], out[key + "_cpu"] = best, cpu
 print(json.dumps(out))
 """
+
+
+def cpu_best_of(n: int, fn) -> float:
+    """The least CPU time (``time.process_time``) of ``n`` calls: steadier than wall time on a shared,
+    loaded machine."""
+    best = float("inf")
+    for _ in range(n):
+        c0 = time.process_time()
+        fn()
+        best = min(best, time.process_time() - c0)
+    return best
 
 
 def before_times(checkout: Path, log: Path, prof: str, repeat: int) -> dict[str, float]:
@@ -128,6 +140,8 @@ def main() -> None:
             t_base, n = best_of(a.repeat, lambda log=log, parse=parse: parse(log))
             t_health, res = best_of(a.repeat, lambda log=log: replay(log, airframe=prof))
             t_full, res_full = best_of(a.repeat, lambda log=log: replay(log, airframe="banshee"))
+            c_base = cpu_best_of(a.repeat, lambda log=log, parse=parse: parse(log))
+            c_health = cpu_best_of(a.repeat, lambda log=log: replay(log, airframe=prof))
             dur = res.report["duration_s"]
             ratios[kind] = t_health / t_base
             fed = res.report["read_stats"].get("consumed", res.report["messages"])
@@ -137,7 +151,8 @@ def main() -> None:
                 f"- {kind} ({suf}): {dur / 60:.0f} min, {n} records, {log.stat().st_size / 1e6:.1f} MB; "
                 f"bare parse ({what}) {t_base:.2f} s",
                 f"  - replay, health only: {t_health:.2f} s, {dur / t_health:.0f}x real time, "
-                f"**{t_health / t_base:.2f}x the parse** (goal <= 1.5)",
+                f"**{t_health / t_base:.2f}x the parse** (goal <= 1.5); CPU time {c_health:.2f} s against "
+                f"{c_base:.2f} s, **{c_health / c_base:.2f}x**",
                 f"  - replay, full profile (health + airspeed): {t_full:.2f} s, {dur / t_full:.0f}x real time, "
                 f"{t_full / t_base:.2f}x the parse; alarms: {alarms}",
                 f"  - health only: {res.report['messages']} samples after thinning, {fed} of them fed to the "
@@ -146,13 +161,14 @@ def main() -> None:
             if a.before is not None:
                 b = before_times(a.before, log, prof, a.repeat)
                 lines.append(f"  - before (`{a.before.name}`, same files, same run): health only {b['health']:.2f} s "
-                             f"= {b['health'] / t_base:.2f}x the parse, full profile {b['full']:.2f} s = "
-                             f"{b['full'] / t_base:.2f}x")
+                             f"= {b['health'] / t_base:.2f}x the parse (CPU {b['health_cpu'] / c_base:.2f}x), "
+                             f"full profile {b['full']:.2f} s = {b['full'] / t_base:.2f}x")
     lines.append(f"- health-only replay: {ratios['dataflash']:.2f}x DFReader's parse, {ratios['ulog']:.2f}x "
                  "pyulog's (pyulog parses each topic into arrays at once; DFReader builds one object per record, "
                  "which groundfdi's DataFlash reader skips: it unpacks the mapped messages from DFReader's index)")
     lines.append(f"- machine: {platform.processor() or platform.machine()}, Python {platform.python_version()}, "
-                 f"best of {a.repeat}")
+                 f"best of {a.repeat}; load average {os.getloadavg()[0]:.1f} at the end (2 cores: wall times "
+                 "of a loaded machine vary by tens of per cent, CPU times less)")
     print("\n".join(lines))
     if a.update_docs:
         from _docs import update_section
