@@ -14,7 +14,9 @@ What is shared here:
 - ``prepare``: several messages feeding one signal (ARSP then ASP2; POS then GPS altitude) are
   chosen as the MAVLink decoder chooses: a less preferred one only while the preferred ones have
   been silent for ``decode.FALLBACK_S``; the ISA density comes with each altitude; all on whole
-  arrays (both readers read a log whole into one ``Topic`` per message), then merged in log order;
+  arrays (both readers read a log whole into one ``Topic`` per message), then merged in log order
+  into ``columns.Columns`` (range checks per column, rejections counted also in thinned samples),
+  which ``column_feed`` feeds to the aircraft;
 - ``Decimator``: onboard logs carry sensors at their own rate (IMU 25-400 Hz); each source is
   thinned to the highest rate one of the profile's pipelines was designed for
   (``Pipeline.design_rates_hz``; docs/telemetry.md "Onboard logs: rates");
