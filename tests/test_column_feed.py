@@ -51,17 +51,17 @@ def health_only(tmp_path: Path, base: str) -> str:
 
 @pytest.fixture(scope="module")
 def flights(tmp_path_factory):
-    """25 s around each onboard replay_log's fault (or its start), as .bin and .ulg."""
+    """A stretch of each onboard replay_log with its fault (or its start), as .bin and .ulg."""
     d = tmp_path_factory.mktemp("columns")
     out = {}
-    for name, profile, sysid, start in (("banshee_step", "banshee", 1, 40.0),
-                                        ("airdata_table2", "citation", 2, 0.0),
-                                        ("vireo_left_stuck_turn", "vireo", 3, 10.0)):
+    for name, profile, sysid, start, span in (("banshee_step", "banshee", 1, 40.0, 25.0),
+                                              ("airdata_table2", "citation", 2, 0.0, 18.0),
+                                              ("vireo_left_stuck_turn", "vireo", 3, 30.0, 25.0)):
         recs = tlog_records(LOGS / f"{name}.tlog")
         t0 = recs[0][0] + start
         tl = d / f"{name}.tlog"
         tl.write_bytes(b"".join(struct.pack(">Q", int(round(t * 1e6))) + f for t, f in recs
-                                if t0 <= t <= t0 + 25.0))
+                                if t0 <= t <= t0 + span))
         kind = load_profile(profile).telemetry.airspeed_kind
         out[name] = (profile, {k: tlog_to_onboard(tl, d / f"{name}.{s}", k, sysid, kind)
                                for k, s in (("dataflash", "bin"), ("ulog", "ulg"))})
@@ -74,6 +74,8 @@ def test_columns_give_what_sample_by_sample_gives(flights, monkeypatch, name, ki
     profile, files = flights[name]
     a, b = both(monkeypatch, files[kind], profile)
     assert a.events == b.events
+    if name != "banshee_step":  # (the pitot step comes later than this stretch)
+        assert any(e["state"] == "raised" and e["severity"] == "critical" for e in a.events), name
     ra, rb = a.report["aircraft"][0], b.report["aircraft"][0]
     assert ra["link"] == rb["link"] and ra["diagnosis_off"] == rb["diagnosis_off"]
     assert a.report["messages"] == b.report["messages"] > 1000
