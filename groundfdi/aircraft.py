@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 from collections import defaultdict, deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -34,6 +35,7 @@ from .profile import Profile
 from .rate_gate import OFF, ON, RateGate, merged_needs
 from .signals import SIGNALS, SignalState
 from .telemetry.clock import REBOOT
+from .telemetry.columns import Columns
 from .telemetry.decode import Decoder, preferred_message
 
 #: the pseudo-pipeline whose verdicts are about the link, not the aircraft: link loss, pipeline
@@ -43,6 +45,8 @@ LINK_CLEAR_S = 0.0
 
 #: packets per component remembered for duplicate detection (MAVLink's seq wraps after 256)
 DUPLICATE_WINDOW = 128
+#: weight of a new interval in a message type's running receive interval (``LinkStats.interval``)
+RATE_GAIN = 0.1
 _RANGES = {n: (s.lo, s.hi) for n, s in SIGNALS.items()}
 
 
@@ -167,7 +171,7 @@ class Aircraft:
             dt = recv_t - prev
             if dt > 0:
                 iv = link.interval.get(mtype)
-                link.interval[mtype] = dt if iv is None else iv + 0.1 * (dt - iv)
+                link.interval[mtype] = dt if iv is None else iv + RATE_GAIN * (dt - iv)
         link.last_seen[mtype] = recv_t
 
         handler = self.decoder.handlers.get(mtype)
@@ -211,10 +215,20 @@ class Aircraft:
                 link.out_of_order += 1
                 return []
             iv = link.interval.get(source)
-            link.interval[source] = t - last if iv is None else iv + 0.1 * (t - last - iv)
+            link.interval[source] = t - last if iv is None else iv + RATE_GAIN * (t - last - iv)
         self._last_t[source] = t
         self.t = t
         return self._apply(source, t, updated, t_rel, [])
+
+    def handle_columns(self, cols: Columns, t0: float, sink: Callable[[list[Event]], None] | None = None,
+                       progress: Callable[[int], None] | None = None) -> int:
+        """An onboard log read whole (``telemetry.columns.Columns``): the same events as
+        ``handle_samples`` on each of its samples, but only the samples a pipeline consumes are
+        stored and stepped (``column_feed``); the link counters come from the whole columns.
+        ``sink`` gets each step's events as they come. Returns how many samples were fed."""
+        from .column_feed import feed
+
+        return feed(self, cols, t0, sink, progress)
 
     def _apply(self, mtype: str, t: float, updated: list[tuple[str, float]], t_rel: float,
                events: list[Event]) -> list[Event]:
