@@ -51,11 +51,17 @@ def close_client(client: Any) -> None:
         cluster.close()
 
 
-def _failure(fut: Any) -> TaskFailed:
+def _failure(fut: Any, log: Any) -> TaskFailed:
+    """The message of a failed task on ``log``: the exception, or for a task that took down every
+    worker it was given to (``KilledWorker``, after ``allowed-failures`` re-runs) how many it killed."""
+    from distributed.scheduler import KilledWorker
+
     try:
         exc = fut.exception()
     except Exception as e:  # the exception itself could not be brought back
         exc = e
+    if isinstance(exc, KilledWorker):
+        return TaskFailed(f"killed its worker {exc.allowed_failures + 1} times: {log}")
     return TaskFailed(f"{type(exc).__name__}: {exc}")
 
 
@@ -69,15 +75,15 @@ def map_logs(client: Any, fn: Callable[..., Any], jobs: Sequence[tuple[Any, tupl
     if not jobs:
         return
     stamp = f"{time.time_ns():x}"
-    futures = {client.submit(fn, *args, key=f"groundfdi-{stamp}-{i}", pure=False): key
+    futures = {client.submit(fn, *args, key=f"groundfdi-{stamp}-{i}", pure=False): (key, args[0] if args else key)
                for i, (key, args) in enumerate(jobs)}
     task = progress.add_task(label, total=len(jobs), rate="") if progress is not None else None
     t0 = time.perf_counter()
     done = 0
     try:
         for fut in as_completed(futures):
-            key = futures[fut]
-            result = fut.result() if fut.status == "finished" else _failure(fut)
+            key, log = futures[fut]
+            result = fut.result() if fut.status == "finished" else _failure(fut, log)
             fut.release()
             done += 1
             if progress is not None:
