@@ -6,27 +6,29 @@ thresholds and writes them into a copy of the profile. Calibration reads logs as
 drives the pipelines through ``driver.py``; the pipelines themselves know nothing of logs or
 profile files.
 
-Each calibration is a map-reduce: a per-log function (replay one log, reduce it to the
-statistics the fit needs) mapped over the logs by ``mapper``, then the pooled fit on the
-results. ``groundfdi calibrate`` maps in this process (``serial_map``), ``groundfdi fleet
-calibrate`` on Dask workers: the same two functions either way.
+Each calibration is a map-reduce over a ``pooled.Corpus``: a per-log function (replay one log,
+reduce it to the per-sample statistics the fits read) whose results are kept where they were
+computed, then pooled fits that ask them for fixed-size summaries (moments, extremes, counts,
+the few samples that pin down an exact quantile: ``pooled.py``). ``groundfdi calibrate`` keeps
+them in this process (``serial_map``), ``groundfdi fleet calibrate`` on the Dask workers: the
+same functions either way.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Any
 
-#: ``mapper(fn, [args, ...])`` -> ``[fn(*args), ...]`` in the order of the arguments
-Mapper = Callable[[Callable[..., Any], Sequence[tuple[Any, ...]]], list[Any]]
+from .pooled import Corpus, InProcess
+
+#: ``mapper(fn, [args, ...])`` -> ``[fn(*args), ...]`` in the order of the arguments, and a corpus
+#: that keeps per-log results where they were computed (``pooled.Corpus``)
+Mapper = Corpus
 Calibrator = Callable[..., str]  # (logs, profile_path, out_path, pfa_per_hour, mapper=serial_map) -> report
 
-
-def serial_map(fn: Callable[..., Any], args: Sequence[tuple[Any, ...]]) -> list[Any]:
-    """The mapper of ``groundfdi calibrate``: one log after another, in this process."""
-    return [fn(*a) for a in args]
+#: the mapper of ``groundfdi calibrate``: one log after another, in this process
+serial_map = InProcess()
 
 REGISTRY: dict[str, Calibrator] = {}
 
@@ -45,7 +47,7 @@ def calibrator(name: str) -> Calibrator:
     import pkgutil
 
     for mod in pkgutil.iter_modules(__path__):
-        if mod.name != "driver":
+        if mod.name not in ("driver", "pooled"):
             importlib.import_module(f"{__name__}.{mod.name}")
     try:
         return REGISTRY[name]

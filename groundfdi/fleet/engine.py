@@ -103,18 +103,64 @@ def fleet_progress(console: Console) -> Progress:
                     console=console, transient=False, disable=not console.is_terminal)
 
 
-def cluster_mapper(client: Any, progress: Progress | None = None) -> Callable[..., list[Any]]:
-    """A ``calibrate.Mapper`` on the cluster: ``fn(*args)`` per argument tuple on the workers,
-    results in the order of the arguments; a failed task is a ValueError naming its first
-    argument (the log), as the serial map would have raised it."""
+class ClusterCorpus:
+    """A ``calibrate.pooled.Corpus`` on the cluster: per-log results kept on the workers as
+    futures (a worker lost on the way: the scheduler recomputes its part), small summaries of
+    them brought back one log at a time; a failed task is a ValueError naming its log, as the
+    serial calibration would have raised it."""
 
-    def mapper(fn: Callable[..., Any], args: Sequence[tuple[Any, ...]]) -> list[Any]:
+    def __init__(self, client: Any, progress: Progress | None = None) -> None:
+        self.client, self.progress = client, progress
+        self.stamp = f"{time.time_ns():x}"
+
+    def __call__(self, fn: Callable[..., Any], args: Sequence[tuple[Any, ...]]) -> list[Any]:
         out: list[Any] = [None] * len(args)
         label = getattr(fn, "__name__", "tasks").replace("_", " ")
-        for i, result in map_logs(client, fn, [(i, a) for i, a in enumerate(args)], progress, label):
+        for i, result in map_logs(self.client, fn, [(i, a) for i, a in enumerate(args)], self.progress, label):
             if isinstance(result, TaskFailed):
                 raise ValueError(f"{args[i][0]}: {result.message}")
             out[i] = result
         return out
 
-    return mapper
+    def keep(self, fn: Callable[..., Any], args: Sequence[tuple[Any, ...]]) -> list[Any]:
+        from distributed import as_completed
+
+        name = getattr(fn, "__name__", "task")
+        futures = [self.client.submit(fn, *a, key=f"groundfdi-{self.stamp}-{name}-{i}", pure=False)
+                   for i, a in enumerate(args)]
+        log = {f.key: a[0] if a else i for i, (f, a) in enumerate(zip(futures, args, strict=True))}
+        task = self.progress.add_task(name.replace("_", " "), total=len(futures), rate="") if self.progress else None
+        t0, done = time.perf_counter(), 0
+        try:
+            for fut in as_completed(futures):
+                if fut.status != "finished":
+                    raise ValueError(f"{log[fut.key]}: {_failure(fut, log[fut.key]).message}")
+                done += 1
+                if self.progress is not None:
+                    el = time.perf_counter() - t0
+                    self.progress.update(task, completed=done, rate=f"{done / el:.1f} logs/s" if el > 0 else "")
+        except BaseException:
+            self.drop(futures)
+            raise
+        return futures
+
+    def each(self, fn: Callable[..., Any], kept: Sequence[Any], *extra: Any) -> Iterator[Any]:
+        futures = [self.client.submit(fn, k, *extra, pure=False) for k in kept]
+        try:
+            for fut in futures:
+                try:
+                    yield fut.result()
+                except Exception as e:
+                    raise ValueError(f"{getattr(fn, '__name__', fn)} on a log's statistics: "
+                                     f"{type(e).__name__}: {e}") from None
+                fut.release()
+        finally:
+            self.client.cancel([f for f in futures if not f.done()])
+
+    def drop(self, kept: Sequence[Any]) -> None:
+        self.client.cancel(list(kept))
+
+
+def cluster_mapper(client: Any, progress: Progress | None = None) -> ClusterCorpus:
+    """The corpus of ``fleet calibrate`` on ``client``'s cluster."""
+    return ClusterCorpus(client, progress)
