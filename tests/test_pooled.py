@@ -37,11 +37,10 @@ class Recording(InProcess):
     def __init__(self) -> None:
         self.calls: list[tuple[str, list[int]]] = []
 
-    def each(self, fn, kept, *extra):
+    def each(self, fn, kept, *extra, per_log=None):
         sizes: list[int] = []
         self.calls.append((fn.__name__, sizes))
-        for d in kept:
-            out = fn(d, *extra)
+        for out in super().each(fn, kept, *extra, per_log=per_log):
             sizes.append(_numbers(out))
             yield out
 

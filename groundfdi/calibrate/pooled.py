@@ -26,12 +26,15 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from ..methods.weibull_threshold import LogSums, WeibullFit, fit_weibull_tail_sums
+
 #: edges per interval and round of the selection: a summary is BINS + 1 counts per wanted rank
 BINS = 256
 #: the selection stops narrowing when at most this many samples (of all logs) are in the interval
 GATHER = 4096
 
-#: ``values(data, *extra)`` -> the 1-D float array of one log's samples a quantile is taken of
+#: ``values(data, *extra, *own)`` -> the 1-D float array of one log's samples a quantile is taken of
+#: (``own``: that log's own arguments, ``per_log``); NaN samples make the quantile NaN, as in numpy
 Values = Callable[..., np.ndarray]
 
 
@@ -44,8 +47,9 @@ class Corpus(Protocol):
     def keep(self, fn: Callable[..., Any], args: Sequence[tuple[Any, ...]]) -> list[Any]:
         """``fn(*a)`` for each ``a``, kept where computed; handles in the order of ``args``."""
 
-    def each(self, fn: Callable[..., Any], kept: Sequence[Any], *extra: Any) -> Iterator[Any]:
-        """``fn(data, *extra)`` for each kept data, brought back one by one in order."""
+    def each(self, fn: Callable[..., Any], kept: Sequence[Any], *extra: Any,
+             per_log: Sequence[tuple[Any, ...]] | None = None) -> Iterator[Any]:
+        """``fn(data, *extra, *per_log[i])`` for each kept data i, brought back one by one in order."""
 
     def drop(self, kept: Sequence[Any]) -> None:
         """Forget the kept data."""
@@ -60,8 +64,10 @@ class InProcess:
     def keep(self, fn: Callable[..., Any], args: Sequence[tuple[Any, ...]]) -> list[Any]:
         return [fn(*a) for a in args]
 
-    def each(self, fn: Callable[..., Any], kept: Sequence[Any], *extra: Any) -> Iterator[Any]:
-        return (fn(d, *extra) for d in kept)
+    def each(self, fn: Callable[..., Any], kept: Sequence[Any], *extra: Any,
+             per_log: Sequence[tuple[Any, ...]] | None = None) -> Iterator[Any]:
+        own = per_log if per_log is not None else [()] * len(kept)
+        return (fn(d, *extra, *o) for d, o in zip(kept, own, strict=True))
 
     def drop(self, kept: Sequence[Any]) -> None:
         return None
@@ -109,19 +115,22 @@ def _lerp(a: float, b: float, t: float) -> float:
 
 # --- the per-log side of the selection (run where the data is kept) ---
 
-def _span(data: Any, values: Values, extra: tuple[Any, ...]) -> tuple[int, float, float]:
-    v = values(data, *extra)
-    return (int(v.size), float(v.min()), float(v.max())) if v.size else (0, math.inf, -math.inf)
+def _span(data: Any, values: Values, extra: tuple[Any, ...], *own: Any) -> tuple[int, float, float, int]:
+    v = values(data, *extra, *own)
+    nan = np.isnan(v)
+    v = v[~nan]
+    return (int(v.size), float(v.min()), float(v.max()), int(nan.sum())) if v.size else (0, math.inf, -math.inf,
+                                                                                          int(nan.sum()))
 
 
-def _counts(data: Any, values: Values, extra: tuple[Any, ...], edges: list[np.ndarray]) -> list[np.ndarray]:
-    v = np.sort(values(data, *extra))
+def _counts(data: Any, values: Values, extra: tuple[Any, ...], edges: list[np.ndarray], *own: Any) -> list[np.ndarray]:
+    v = np.sort(values(data, *extra, *own))  # NaN last: never below an edge
     return [np.searchsorted(v, e, side="left") for e in edges]
 
 
-def _within(data: Any, values: Values, extra: tuple[Any, ...],
-            spans: list[tuple[float, float]]) -> list[np.ndarray]:
-    v = values(data, *extra)
+def _within(data: Any, values: Values, extra: tuple[Any, ...], spans: list[tuple[float, float]],
+            *own: Any) -> list[np.ndarray]:
+    v = values(data, *extra, *own)
     return [v[(v >= lo) & (v < hi)] for lo, hi in spans]
 
 
@@ -151,10 +160,11 @@ class _Rank:
 
 
 def pooled_ranks(corpus: Corpus, kept: Sequence[Any], values: Values, extra: tuple[Any, ...],
-                 ranks: Sequence[int], span: tuple[int, float, float] | None = None) -> list[float]:
+                 ranks: Sequence[int], span: tuple[int, float, float, int] | None = None,
+                 per_log: Sequence[tuple[Any, ...]] | None = None) -> list[float]:
     """The samples of the given ranks (0-based) in the sorted concatenation of every log's
-    ``values(data, *extra)``."""
-    n, lo, hi = span if span is not None else pooled_span(corpus, kept, values, extra)
+    ``values(data, *extra)`` but NaN."""
+    n, lo, hi, _nan = span if span is not None else pooled_span(corpus, kept, values, extra, per_log)
     if any(not 0 <= r < n for r in ranks):
         raise ValueError(f"rank out of 0..{n - 1}")
     todo = {r: _Rank(r, lo, float(np.nextafter(hi, math.inf)), 0, n) for r in sorted(set(ranks))}
@@ -164,7 +174,7 @@ def pooled_ranks(corpus: Corpus, kept: Sequence[Any], values: Values, extra: tup
             break
         edges = [s.edges() for s in live]
         total = [np.zeros(e.size, dtype=np.int64) for e in edges]
-        for part in corpus.each(_counts, kept, values, extra, edges):
+        for part in corpus.each(_counts, kept, values, extra, edges, per_log=per_log):
             for acc, c in zip(total, part, strict=True):
                 acc += c
         for s, e, c in zip(live, edges, total, strict=True):
@@ -172,7 +182,7 @@ def pooled_ranks(corpus: Corpus, kept: Sequence[Any], values: Values, extra: tup
     rest = [s for s in todo.values() if s.value is None]
     if rest:
         found: list[list[np.ndarray]] = [[] for _ in rest]
-        for part in corpus.each(_within, kept, values, extra, [(s.lo, s.hi) for s in rest]):
+        for part in corpus.each(_within, kept, values, extra, [(s.lo, s.hi) for s in rest], per_log=per_log):
             for acc, v in zip(found, part, strict=True):
                 acc.append(v)
         for s, parts in zip(rest, found, strict=True):
@@ -180,20 +190,22 @@ def pooled_ranks(corpus: Corpus, kept: Sequence[Any], values: Values, extra: tup
     return [float(todo[r].value) for r in ranks]  # type: ignore[arg-type]
 
 
-def pooled_span(corpus: Corpus, kept: Sequence[Any], values: Values,
-                extra: tuple[Any, ...]) -> tuple[int, float, float]:
-    """(count, smallest, largest) of the pooled samples."""
-    n, lo, hi = 0, math.inf, -math.inf
-    for m, a, b in corpus.each(_span, kept, values, extra):
-        n, lo, hi = n + m, min(lo, a), max(hi, b)
-    return n, lo, hi
+def pooled_span(corpus: Corpus, kept: Sequence[Any], values: Values, extra: tuple[Any, ...],
+                per_log: Sequence[tuple[Any, ...]] | None = None) -> tuple[int, float, float, int]:
+    """(count, smallest, largest) of the pooled samples but NaN, and how many are NaN."""
+    n, lo, hi, nans = 0, math.inf, -math.inf, 0
+    for m, a, b, c in corpus.each(_span, kept, values, extra, per_log=per_log):
+        n, lo, hi, nans = n + m, min(lo, a), max(hi, b), nans + c
+    return n, lo, hi, nans
 
 
 def pooled_quantiles(corpus: Corpus, kept: Sequence[Any], values: Values, extra: tuple[Any, ...],
-                     qs: Sequence[float]) -> list[float]:
+                     qs: Sequence[float], per_log: Sequence[tuple[Any, ...]] | None = None) -> list[float]:
     """``numpy.quantile(concatenated samples, q)`` (linear interpolation) for each q of ``qs``."""
-    span = pooled_span(corpus, kept, values, extra)
+    span = pooled_span(corpus, kept, values, extra, per_log)
     n = span[0]
+    if span[3]:
+        return [math.nan for _ in qs]
     if n == 0:
         raise ValueError("no samples to take a quantile of")
     plan = []
@@ -202,17 +214,45 @@ def pooled_quantiles(corpus: Corpus, kept: Sequence[Any], values: Values, extra:
         i = int(math.floor(h))
         plan.append((i, n - 1 if h >= n - 1 else i + 1, h - i))
     ranks = sorted({r for i, j, _ in plan for r in (i, j)})
-    got = dict(zip(ranks, pooled_ranks(corpus, kept, values, extra, ranks, span), strict=True))
+    got = dict(zip(ranks, pooled_ranks(corpus, kept, values, extra, ranks, span, per_log), strict=True))
     return [got[j] if i == j else _lerp(got[i], got[j], g) for i, j, g in plan]
 
 
-def pooled_median(corpus: Corpus, kept: Sequence[Any], values: Values, extra: tuple[Any, ...]) -> float:
+def pooled_median(corpus: Corpus, kept: Sequence[Any], values: Values, extra: tuple[Any, ...],
+                  per_log: Sequence[tuple[Any, ...]] | None = None) -> float:
     """``numpy.median`` of the concatenated samples."""
-    span = pooled_span(corpus, kept, values, extra)
+    span = pooled_span(corpus, kept, values, extra, per_log)
     n = span[0]
+    if span[3]:
+        return math.nan
     if n == 0:
         raise ValueError("no samples to take a median of")
     if n % 2:
-        return pooled_ranks(corpus, kept, values, extra, [n // 2], span)[0]
-    a, b = pooled_ranks(corpus, kept, values, extra, [n // 2 - 1, n // 2], span)
+        return pooled_ranks(corpus, kept, values, extra, [n // 2], span, per_log)[0]
+    a, b = pooled_ranks(corpus, kept, values, extra, [n // 2 - 1, n // 2], span, per_log)
     return float(np.mean(np.array([a, b])))
+
+
+def _log_sums(data: Any, values: Values, extra: tuple[Any, ...], u: float, *own: Any) -> tuple[LogSums, LogSums]:
+    x = _floored(data, values, extra, *own)
+    return LogSums.of(x), LogSums.of(x[x > u])
+
+
+def _floored(data: Any, values: Values, extra: tuple[Any, ...], *own: Any) -> np.ndarray:
+    """The finite samples, floored at 1e-9 (as ``fit_weibull_tail`` takes them)."""
+    v = values(data, *extra, *own)
+    return np.maximum(v[np.isfinite(v)], 1e-9)
+
+
+def pooled_weibull_tail(corpus: Corpus, kept: Sequence[Any], values: Values, extra: tuple[Any, ...], tail: float,
+                        n_eff: float | None = None, per_log: Sequence[tuple[Any, ...]] | None = None) -> WeibullFit:
+    """``fit_weibull_tail`` of the concatenated samples (their finite part): the (1 - tail)
+    quantile u exactly (``pooled_quantiles``), the likelihood's sums from merged ``LogSums``."""
+    u = pooled_quantiles(corpus, kept, _floored, (values, extra), [1.0 - tail], per_log)[0]
+    whole: LogSums | None = None
+    hi: LogSums | None = None
+    for w, h in corpus.each(_log_sums, kept, values, extra, u, per_log=per_log):
+        whole, hi = (w, h) if whole is None or hi is None else (whole.merge(w), hi.merge(h))
+    if whole is None or hi is None or whole.n == 0:
+        raise ValueError("no samples to fit a Weibull tail to")
+    return fit_weibull_tail_sums(whole, hi, u, n_eff)

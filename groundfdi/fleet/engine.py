@@ -144,8 +144,10 @@ class ClusterCorpus:
             raise
         return futures
 
-    def each(self, fn: Callable[..., Any], kept: Sequence[Any], *extra: Any) -> Iterator[Any]:
-        futures = [self.client.submit(fn, k, *extra, pure=False) for k in kept]
+    def each(self, fn: Callable[..., Any], kept: Sequence[Any], *extra: Any,
+             per_log: Sequence[tuple[Any, ...]] | None = None) -> Iterator[Any]:
+        own = per_log if per_log is not None else [()] * len(kept)
+        futures = [self.client.submit(fn, k, *extra, *o, pure=False) for k, o in zip(kept, own, strict=True)]
         try:
             for fut in futures:
                 try:

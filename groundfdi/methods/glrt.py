@@ -49,7 +49,12 @@ def fit_ar(x: np.ndarray, order: int) -> np.ndarray:
     mad = np.median(np.abs(x - med)) or 1.0
     x = np.clip(x - med, -5 * mad, 5 * mad)
     n = x.size
-    acov = np.array([x[: n - k] @ x[k:] / n for k in range(order + 1)])
+    return ar_from_autocovariance(np.array([x[: n - k] @ x[k:] / n for k in range(order + 1)]), order)
+
+
+def ar_from_autocovariance(acov: np.ndarray, order: int) -> np.ndarray:
+    """The Yule-Walker solution phi for autocovariances ``acov`` at lags 0..order (zeros when
+    the series has no variance)."""
     if acov[0] <= 0:
         return np.zeros(order)
     return solve_toeplitz(acov[:order], acov[1 : order + 1])

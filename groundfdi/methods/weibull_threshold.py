@@ -79,34 +79,114 @@ def fit_weibull(x: np.ndarray, n_eff: float | None = None, conf: float = 0.99) -
     return WeibullFit(float(k), float(b), n, ne, (k - z * sk, k + z * sk), (b - z * sb, b + z * sb))
 
 
+#: width (in natural log) of the bins of a ``LogSums`` and the order of its moments: with |log x -
+#: c_b| <= LOG_BIN / 2 in bin b, sum x^k = sum_b e^(k c_b) sum_j k^j / j! M_bj is exact to
+#: (k LOG_BIN / 2)^(ORDER + 1) / (ORDER + 1)! relative, 2e-18 at k = 5, 4e-11 at k = 12
+LOG_BIN = 0.5
+ORDER = 20
+
+
+@dataclass
+class LogSums:
+    """A fixed-size summary of positive samples from which every sum a Weibull likelihood takes
+    (count, sum log x, sum x^k and sum x^k log x for any k) follows: per bin b of log x (width
+    ``LOG_BIN``, centre c_b) the moments M_bj = sum (log x - c_b)^j, j = 0..ORDER. Its size is set
+    by the samples' range, log(max / min) / LOG_BIN bins, not their number; two merge by adding."""
+
+    bins: np.ndarray  # bin indices b (c_b = (b + 1/2) LOG_BIN), sorted
+    m: np.ndarray  # (bins, ORDER + 1) moments
+
+    @staticmethod
+    def of(x: np.ndarray) -> LogSums:
+        lx = np.log(np.asarray(x, dtype=float))
+        b = np.floor(lx / LOG_BIN).astype(np.int64)
+        bins, inv = np.unique(b, return_inverse=True)
+        d = lx - (bins[inv] + 0.5) * LOG_BIN
+        m = np.empty((bins.size, ORDER + 1))
+        p = np.ones_like(d)
+        for j in range(ORDER + 1):
+            m[:, j] = np.bincount(inv, weights=p, minlength=bins.size)
+            p = p * d
+        return LogSums(bins, m)
+
+    def merge(self, other: LogSums) -> LogSums:
+        bins = np.union1d(self.bins, other.bins)
+        m = np.zeros((bins.size, ORDER + 1))
+        m[np.searchsorted(bins, self.bins)] += self.m
+        m[np.searchsorted(bins, other.bins)] += other.m
+        return LogSums(bins, m)
+
+    @property
+    def n(self) -> int:
+        return int(round(float(self.m[:, 0].sum())))
+
+    def log_sum(self) -> float:
+        """sum log x."""
+        return float(((self.bins + 0.5) * LOG_BIN) @ self.m[:, 0] + self.m[:, 1].sum())
+
+    def power_sums(self, k: float, shift: float = 0.0) -> tuple[float, float]:
+        """(sum (x / e^shift)^k, sum (x / e^shift)^k log x)."""
+        c = (self.bins + 0.5) * LOG_BIN
+        coef = np.cumprod(np.concatenate([[1.0], k / np.arange(1.0, ORDER + 1)]))  # k^j / j!
+        poly = self.m @ coef
+        poly_log = c * poly + self.m[:, 1:] @ coef[:-1]
+        w = np.exp(k * (c - shift))
+        return float(w @ poly), float(w @ poly_log)
+
+
+def weibull_mle(x: LogSums) -> tuple[float, float]:
+    """(k, b): maximum likelihood of (43) on the samples of ``x``, from the profile equation
+    sum x^k log x / sum x^k - 1/k = mean log x (b = (mean x^k)^(1/k))."""
+    from scipy.optimize import brentq
+
+    n = x.n
+    mean_log = x.log_sum() / n
+    shift = float((x.bins[-1] + 0.5) * LOG_BIN)
+
+    def g(k: float) -> float:
+        s0, s1 = x.power_sums(k, shift)
+        return s1 / s0 - 1.0 / k - mean_log
+
+    lo, hi = 1e-3, 1e3
+    k = lo if g(lo) >= 0 else hi if g(hi) <= 0 else brentq(g, lo, hi, xtol=1e-14, rtol=1e-13)
+    return k, math.exp(shift) * (x.power_sums(k, shift)[0] / n) ** (1.0 / k)
+
+
 def fit_weibull_tail(x: np.ndarray, tail: float = 0.05, n_eff: float | None = None,
                      conf: float = 0.99) -> WeibullFit:
-    """Weibull (43) fitted to the upper ``tail`` fraction of the sample only.
+    """Weibull (43) fitted to the upper ``tail`` fraction of the sample only: ``fit_weibull_tail_sums``
+    of the sample (values below 1e-9 taken as 1e-9) and of its part above the (1 - tail) quantile u."""
+    x = np.asarray(x, dtype=float)
+    x = np.maximum(x[np.isfinite(x)], 1e-9)
+    u = float(np.quantile(x, 1.0 - tail))
+    return fit_weibull_tail_sums(LogSums.of(x), LogSums.of(x[x > u]), u, n_eff, conf)
+
+
+def fit_weibull_tail_sums(whole: LogSums, hi: LogSums, u: float, n_eff: float | None = None,
+                          conf: float = 0.99) -> WeibullFit:
+    """Weibull (43) fitted to the samples above u only (``hi``; ``whole`` all of them).
 
     The samples below the (1 - tail) quantile u enter as left-censored at u, so the
     MLE maximises  sum_{x_i > u} log f(x_i; b, k) + n_below log P(u; b, k).  The paper
     notes that its GLRT output departs from the Weibull in the high end (Fig. 9); a
     threshold for P_FA ~ 1e-5 is an extrapolation of the tail, so the tail is what is
-    fitted. Starts from ``scipy.stats.weibull_min.fit`` of the whole sample; the
-    confidence bounds come from the numerical Hessian of the censored likelihood scaled
-    to ``n_eff`` independent samples.
+    fitted. Starts from the maximum likelihood fit of the whole sample (``weibull_mle``);
+    the confidence bounds come from the numerical Hessian of the censored likelihood
+    scaled to ``n_eff`` independent samples. The sums come from ``LogSums``, so samples
+    pooled over many flights fit in bounded memory.
     """
     from scipy import optimize
 
-    x = np.asarray(x, dtype=float)
-    x = np.maximum(x[np.isfinite(x)], 1e-9)
-    n = x.size
-    u = float(np.quantile(x, 1.0 - tail))
-    hi = x[x > u]
-    n_lo = n - hi.size
-    k0, _, b0 = stats.weibull_min.fit(x, floc=0.0)
-    lhi = np.log(hi)
+    n, n_hi = whole.n, hi.n
+    n_lo = n - n_hi
+    k0, b0 = weibull_mle(whole)
+    slog = hi.log_sum()
 
     def nll(theta: np.ndarray) -> float:
         lk, lb = theta
         k, b = math.exp(lk), math.exp(lb)
-        z = (hi / b) ** k
-        ll_hi = hi.size * (lk - lb) + (k - 1.0) * float(np.sum(lhi - lb)) - float(z.sum())
+        z = hi.power_sums(k, lb)[0]
+        ll_hi = n_hi * (lk - lb) + (k - 1.0) * (slog - n_hi * lb) - z
         pu = -math.expm1(-((u / b) ** k))
         return -(ll_hi + n_lo * math.log(max(pu, 1e-300)))
 
