@@ -203,17 +203,19 @@ def test_sweep_arguments_are_checked_before_any_task(corpus, tmp_path):
 
 def test_fleet_calibrate_is_calibrate(client, tmp_path, capsys):
     """The airdata calibration map-reduced on the workers writes and prints what ``calibrate``
-    does, on the first 40 % of a fault-free log (tests/test_golden.py holds ``calibrate`` on it
-    whole; docs/fleet.md the same comparison for airspeed)."""
+    does, on two logs of different lengths (the first 30 % and 15 % of a fault-free log;
+    tests/test_golden.py holds ``calibrate`` on it whole)."""
     root = Path(__file__).parent.parent
-    log = tmp_path / "airdata_part.tlog"
     data = (root / "replay_logs" / "airdata_nominal.tlog").read_bytes()
-    log.write_bytes(data[: len(data) * 2 // 5])
+    logs = [tmp_path / "airdata_30.tlog", tmp_path / "airdata_15.tlog"]
+    logs[0].write_bytes(data[: len(data) * 3 // 10])
+    logs[1].write_bytes(data[: len(data) * 3 // 20])
+    paths = [str(x) for x in logs]
     profile = str(root / "configs" / "citation.toml")
     serial, fleet = tmp_path / "serial.toml", tmp_path / "fleet.toml"
-    assert main(["calibrate", "--pipeline", "airdata", "--profile", profile, str(log), "--out", str(serial)]) == 0
+    assert main(["calibrate", "--pipeline", "airdata", "--profile", profile, *paths, "--out", str(serial)]) == 0
     want = capsys.readouterr().out
-    assert main(["fleet", "calibrate", "--pipeline", "airdata", "--profile", profile, str(log), "--out", str(fleet),
+    assert main(["fleet", "calibrate", "--pipeline", "airdata", "--profile", profile, *paths, "--out", str(fleet),
                  "--scheduler", client.scheduler.address]) == 0
     got = capsys.readouterr().out
     assert fleet.read_text() == serial.read_text() != Path(profile).read_text()
@@ -232,3 +234,23 @@ def test_a_variant_sets_its_keys_where_the_pipeline_runs_and_keeps_the_path():
     assert load_variant("vireo", {"pipelines.airspeed.level_k": 1.4}) == load_profile("vireo")
     with pytest.raises(ProfileError):
         load_variant("banshee", {"pipelines.airspeed.level_k": -1.0})
+
+
+def test_airspeed_fits_on_the_workers_are_the_fits_in_process(client):
+    """Every pooled fit of the airspeed calibration (AR, Weibull tails, joint level, level test,
+    guards, reset ellipse) from flights kept on the workers equals the fit from flights kept in
+    this process, bit for bit (seeded stand-in flights: no replay, so the test is short)."""
+    from synthetic_flights import synthetic_flight
+
+    from groundfdi.calibrate import serial_map
+    from groundfdi.calibrate.airspeed_fits import calibrate_runs
+    from groundfdi.fleet.engine import cluster_mapper
+    from groundfdi.profile import load_profile
+
+    base = load_profile("banshee").pipelines["airspeed"]
+    specs = [(1, 2_600), (2, 4_000), (3, 3_000)]
+    local = calibrate_runs(serial_map, lambda prm, first: [synthetic_flight(*a) for a in specs], base, 0.01)
+    corpus = cluster_mapper(client)
+    fleet = calibrate_runs(corpus, lambda prm, first: corpus.keep(synthetic_flight, specs), base, 0.01)
+    assert fleet.values == local.values and fleet.report == local.report
+    assert fleet.per_flight == local.per_flight

@@ -3,6 +3,8 @@ samples, from summaries whose size does not grow with a log's length."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -26,8 +28,10 @@ def _numbers(x) -> int:
         return x.size
     if isinstance(x, (list, tuple)):
         return sum(_numbers(v) for v in x)
-    if isinstance(x, Moments):
-        return 4
+    if isinstance(x, dict):
+        return sum(_numbers(v) for v in x.values())
+    if dataclasses.is_dataclass(x):
+        return sum(_numbers(getattr(x, f.name)) for f in dataclasses.fields(x))
     return 0 if x is None else 1
 
 
@@ -108,3 +112,30 @@ def test_airdata_pooled_fits_are_the_fits_of_the_stacked_samples_from_fixed_size
         else:
             assert a == b, name
     assert {name for name, _ in corpus.calls} >= {"_c_moments", "_counts", "_within", "_bin_max"}
+
+
+def test_airspeed_summaries_do_not_grow_with_the_flight(monkeypatch):
+    """The airspeed fits on two flights, one ten times the other's length: every summary of the
+    long flight holds as many numbers as the short one's, but a LogSums (bins of log x: the
+    samples' range, not their number) and the few samples of the end of a selection."""
+    from synthetic_flights import synthetic_flight
+
+    from groundfdi.calibrate.airspeed_fits import calibrate_runs
+    from groundfdi.methods.weibull_threshold import ORDER
+    from groundfdi.profile import load_profile
+
+    monkeypatch.setattr(pooled, "GATHER", 64)
+    base = load_profile("banshee").pipelines["airspeed"]
+    corpus = Recording()
+    res = calibrate_runs(corpus, lambda prm, first: [synthetic_flight(1, 3_000), synthetic_flight(2, 30_000)],
+                         base, 0.01)
+    assert res.values["pipelines.airspeed.level_k"] > 0 and len(res.per_flight) == 2
+    names = {name for name, _ in corpus.calls}
+    assert {"_lag_sums", "_second_pass", "_log_sums", "_level", "_extremes", "_counts", "_within"} <= names
+    for name, (a, b) in corpus.calls:
+        if name == "_within":
+            assert a + b <= 64 * 2  # GATHER for each of at most two ranks
+        elif name == "_log_sums":
+            assert b <= a + 2 * 2 * (ORDER + 1)  # a bin more or less at either end of the range
+        else:
+            assert a == b, name

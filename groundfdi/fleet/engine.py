@@ -103,6 +103,10 @@ def fleet_progress(console: Console) -> Progress:
                     console=console, transient=False, disable=not console.is_terminal)
 
 
+#: summaries brought back per round trip (the client holds at most this many logs' summaries at once)
+GATHER_CHUNK = 64
+
+
 class ClusterCorpus:
     """A ``calibrate.pooled.Corpus`` on the cluster: per-log results kept on the workers as
     futures (a worker lost on the way: the scheduler recomputes its part), small summaries of
@@ -111,7 +115,6 @@ class ClusterCorpus:
 
     def __init__(self, client: Any, progress: Progress | None = None) -> None:
         self.client, self.progress = client, progress
-        self.stamp = f"{time.time_ns():x}"
 
     def __call__(self, fn: Callable[..., Any], args: Sequence[tuple[Any, ...]]) -> list[Any]:
         out: list[Any] = [None] * len(args)
@@ -126,7 +129,8 @@ class ClusterCorpus:
         from distributed import as_completed
 
         name = getattr(fn, "__name__", "task")
-        futures = [self.client.submit(fn, *a, key=f"groundfdi-{self.stamp}-{name}-{i}", pure=False)
+        stamp = f"{time.time_ns():x}"  # a key of its own per keep: a dropped pass's keys are not reused
+        futures = [self.client.submit(fn, *a, key=f"groundfdi-{stamp}-{name}-{i}", pure=False)
                    for i, a in enumerate(args)]
         log = {f.key: a[0] if a else i for i, (f, a) in enumerate(zip(futures, args, strict=True))}
         task = self.progress.add_task(name.replace("_", " "), total=len(futures), rate="") if self.progress else None
@@ -149,13 +153,16 @@ class ClusterCorpus:
         own = per_log if per_log is not None else [()] * len(kept)
         futures = [self.client.submit(fn, k, *extra, *o, pure=False) for k, o in zip(kept, own, strict=True)]
         try:
-            for fut in futures:
+            for i in range(0, len(futures), GATHER_CHUNK):
+                chunk = futures[i:i + GATHER_CHUNK]
                 try:
-                    yield fut.result()
+                    got = self.client.gather(chunk)
                 except Exception as e:
                     raise ValueError(f"{getattr(fn, '__name__', fn)} on a log's statistics: "
                                      f"{type(e).__name__}: {e}") from None
-                fut.release()
+                for fut in chunk:
+                    fut.release()
+                yield from got
         finally:
             self.client.cancel([f for f in futures if not f.done()])
 
