@@ -110,8 +110,8 @@ GATHER_CHUNK = 64
 class ClusterCorpus:
     """A ``calibrate.pooled.Corpus`` on the cluster: per-log results kept on the workers as
     futures (a worker lost on the way: the scheduler recomputes its part), small summaries of
-    them brought back one log at a time; a failed task is a ValueError naming its log, as the
-    serial calibration would have raised it."""
+    them brought back ``GATHER_CHUNK`` logs at a time, in the logs' order; a failed task is a
+    ValueError naming its log, as the serial calibration would have raised it."""
 
     def __init__(self, client: Any, progress: Progress | None = None) -> None:
         self.client, self.progress = client, progress
