@@ -5,12 +5,13 @@ map used to bring to the client; the fleet profile against ``calibrate``'s on th
 
 For each pipeline, two corpora of fault-free logs: airdata, prefixes of
 ``replay_logs/airdata_nominal.tlog`` (12 %, 16 %, 20 %, ... of it in turn, so every log differs);
-airspeed, seeded ``banshee_nominal`` flights (seeds 1.., each 300 s). Each corpus is calibrated
+airspeed, seeded ``banshee_nominal`` flights (seeds 1.., 4 min each). Each corpus is calibrated
 on a LocalCluster of 2 process workers with ``tracemalloc`` tracing this process (the client and
-the LocalCluster's scheduler, which lives in it), and once serially (``calibrate``) to compare
-the written profiles. Figures per run: the client's traced peak; the bytes of the summaries
-brought back (pickled), all rounds together and the largest single one; the bytes of the kept
-per-log statistics, which the map before this change brought to the client whole.
+the LocalCluster's scheduler, which lives in it), after a serial run (``calibrate``, which loads
+every module the fits import) whose written profile it is compared with. Figures per run: the
+client's traced peak; the bytes of the summaries brought back (pickled), all rounds together and
+the largest single one; the bytes of the kept per-log statistics, which the map before this
+change brought to the client whole.
 """
 
 from __future__ import annotations
@@ -92,6 +93,8 @@ PIPELINES = {"airdata": ("citation", airdata_logs), "airspeed": ("banshee", airs
 
 def measure(client: Any, pipeline: str, profile: Path, logs: list[Path], d: Path) -> dict[str, Any]:
     fn = calibrator(pipeline)
+    serial = d / f"{pipeline}_{len(logs)}_serial.toml"
+    fn(logs, profile, serial, 0.01)  # first: every module the fits import is loaded before the tracing
     corpus = Metered(client)
     out = d / f"{pipeline}_{len(logs)}_fleet.toml"
     tracemalloc.start()
@@ -100,8 +103,6 @@ def measure(client: Any, pipeline: str, profile: Path, logs: list[Path], d: Path
     wall = time.perf_counter() - t0
     peak = tracemalloc.get_traced_memory()[1]
     tracemalloc.stop()
-    serial = d / f"{pipeline}_{len(logs)}_serial.toml"
-    fn(logs, profile, serial, 0.01)
     return {"pipeline": pipeline, "logs": len(logs), "peak": peak, "kept": corpus.kept_bytes,
             "summaries": corpus.summary_bytes, "largest": corpus.largest, "rounds": corpus.rounds, "wall": wall,
             "same": out.read_text() == serial.read_text()}
