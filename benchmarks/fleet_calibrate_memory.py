@@ -6,8 +6,9 @@ map used to bring to the client; the fleet profile against ``calibrate``'s on th
 For each pipeline, two corpora of fault-free logs: airdata, prefixes of
 ``replay_logs/airdata_nominal.tlog`` (12 %, 16 %, 20 %, ... of it in turn, so every log differs);
 airspeed, seeded ``banshee_nominal`` flights (seeds 1.., 4 min each). Each corpus is calibrated
-on a LocalCluster of 2 process workers with ``tracemalloc`` tracing this process (the client and
-the LocalCluster's scheduler, which lives in it), after a serial run (``calibrate``, which loads
+on a ``dask scheduler`` and a ``dask worker --nworkers 2 --nthreads 1`` started as processes on
+loopback (as on a real cluster: the scheduler's own bookkeeping is not the client's), with
+``tracemalloc`` tracing this process, the client; after a serial run (``calibrate``, which loads
 every module the fits import) whose written profile it is compared with. Figures per run: the
 client's traced peak; the bytes of the summaries brought back (pickled), all rounds together and
 the largest single one; the bytes of the kept per-log statistics, which the map before this
@@ -17,7 +18,10 @@ change brought to the client whole.
 from __future__ import annotations
 
 import argparse
+import json
+import os
 import pickle
+import subprocess
 import sys
 import tempfile
 import time
@@ -30,7 +34,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from groundfdi.calibrate import calibrator  # noqa: E402
-from groundfdi.fleet.engine import ClusterCorpus, close_client, open_client  # noqa: E402
+from groundfdi.fleet.engine import ClusterCorpus, open_client  # noqa: E402
 from groundfdi.sim import simulate  # noqa: E402
 
 
@@ -108,17 +112,35 @@ def measure(client: Any, pipeline: str, profile: Path, logs: list[Path], d: Path
             "same": out.read_text() == serial.read_text()}
 
 
+def start_cluster(d: Path) -> tuple[str, list[subprocess.Popen]]:
+    """A scheduler and two single-thread workers as processes on loopback: (address, processes)."""
+    sched = d / "scheduler.json"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    procs = [subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1",
+                               "--port", "0", "--no-dashboard", "--scheduler-file", str(sched)], env=env,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
+    while not sched.is_file():
+        time.sleep(0.1)
+    addr = json.loads(sched.read_text())["address"]
+    procs.append(subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", addr, "--nworkers", "2",
+                                   "--nthreads", "1", "--no-dashboard", "--local-directory", str(d)], env=env,
+                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+    return addr, procs
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--logs", type=int, default=3, help="N: the corpora have N and 4 N logs")
     ap.add_argument("--pipeline", choices=sorted(PIPELINES), action="append")
     ap.add_argument("--update-docs", action="store_true")
     a = ap.parse_args()
-    client = open_client(workers=2)
     rows = []
-    try:
-        with tempfile.TemporaryDirectory() as tmp:
-            d = Path(tmp)
+    with tempfile.TemporaryDirectory() as tmp:
+        d = Path(tmp)
+        addr, procs = start_cluster(d)
+        try:
+            client = open_client(scheduler=addr)
+            client.wait_for_workers(2, timeout=60)
             for pipeline in a.pipeline or sorted(PIPELINES):
                 name, make = PIPELINES[pipeline]
                 logs = make(d, 4 * a.logs)
@@ -130,8 +152,11 @@ def main() -> None:
                           f"(largest {r['largest'] / 1e3:.1f} kB), "
                           f"kept on the workers {r['kept'] / 1e6:.1f} MB, {r['wall']:.0f} s, profile = calibrate's: "
                           f"{r['same']}", flush=True)
-    finally:
-        close_client(client)
+            client.close()
+        finally:
+            for p in reversed(procs):
+                p.terminate()
+                p.wait()
     body = ["| pipeline | logs | client peak MB (traced) | summaries to the client kB (rounds; largest kB) | "
             "per-log statistics kept on the workers MB (the old map's transfer) | profile = `calibrate`'s |",
             "|---|---|---|---|---|---|"]

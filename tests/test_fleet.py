@@ -203,13 +203,13 @@ def test_sweep_arguments_are_checked_before_any_task(corpus, tmp_path):
 
 def test_fleet_calibrate_is_calibrate(client, tmp_path, capsys):
     """The airdata calibration map-reduced on the workers writes and prints what ``calibrate``
-    does, on two logs of different lengths (the first 30 % and 15 % of a fault-free log;
+    does, on two logs of different lengths (the first 20 % and 10 % of a fault-free log;
     tests/test_golden.py holds ``calibrate`` on it whole)."""
     root = Path(__file__).parent.parent
     data = (root / "replay_logs" / "airdata_nominal.tlog").read_bytes()
-    logs = [tmp_path / "airdata_30.tlog", tmp_path / "airdata_15.tlog"]
-    logs[0].write_bytes(data[: len(data) * 3 // 10])
-    logs[1].write_bytes(data[: len(data) * 3 // 20])
+    logs = [tmp_path / "airdata_20.tlog", tmp_path / "airdata_10.tlog"]
+    logs[0].write_bytes(data[: len(data) // 5])
+    logs[1].write_bytes(data[: len(data) // 10])
     paths = [str(x) for x in logs]
     profile = str(root / "configs" / "citation.toml")
     serial, fleet = tmp_path / "serial.toml", tmp_path / "fleet.toml"

@@ -103,14 +103,21 @@ def fleet_progress(console: Console) -> Progress:
                     console=console, transient=False, disable=not console.is_terminal)
 
 
-#: summaries brought back per round trip (the client holds at most this many logs' summaries at once)
+#: logs per task of a summary round (the client holds at most this many summaries per worker at once)
 GATHER_CHUNK = 64
+
+
+def _each_batch(fn: Callable[..., Any], data: list[Any], extra: tuple[Any, ...],
+                own: list[tuple[Any, ...]]) -> list[Any]:
+    """``fn(d, *extra, *o)`` for the kept data of several logs, in one task."""
+    return [fn(d, *extra, *o) for d, o in zip(data, own, strict=True)]
 
 
 class ClusterCorpus:
     """A ``calibrate.pooled.Corpus`` on the cluster: per-log results kept on the workers as
     futures (a worker lost on the way: the scheduler recomputes its part), small summaries of
-    them brought back ``GATHER_CHUNK`` logs at a time, in the logs' order; a failed task is a
+    them computed ``GATHER_CHUNK`` logs to a task where the data is and brought back in the logs'
+    order, a window of ``GATHER_CHUNK`` logs per worker at a time; a failed task is a
     ValueError naming its log, as the serial calibration would have raised it."""
 
     def __init__(self, client: Any, progress: Progress | None = None) -> None:
@@ -150,21 +157,30 @@ class ClusterCorpus:
 
     def each(self, fn: Callable[..., Any], kept: Sequence[Any], *extra: Any,
              per_log: Sequence[tuple[Any, ...]] | None = None) -> Iterator[Any]:
-        own = per_log if per_log is not None else [()] * len(kept)
-        futures = [self.client.submit(fn, k, *extra, *o, pure=False) for k, o in zip(kept, own, strict=True)]
-        try:
-            for i in range(0, len(futures), GATHER_CHUNK):
-                chunk = futures[i:i + GATHER_CHUNK]
-                try:
-                    got = self.client.gather(chunk)
-                except Exception as e:
-                    raise ValueError(f"{getattr(fn, '__name__', fn)} on a log's statistics: "
-                                     f"{type(e).__name__}: {e}") from None
-                for fut in chunk:
-                    fut.release()
-                yield from got
-        finally:
-            self.client.cancel([f for f in futures if not f.done()])
+        own = list(per_log) if per_log is not None else [()] * len(kept)
+        step = GATHER_CHUNK * max(len(self.client.scheduler_info(n_workers=-1).get("workers", {})), 1)
+        for start in range(0, len(kept), step):
+            window = range(start, min(start + step, len(kept)))
+            where = self.client.who_has([kept[i] for i in window])
+            by_worker: dict[str, list[int]] = {}
+            for i in window:
+                holders = where.get(kept[i].key) or [""]
+                by_worker.setdefault(holders[0], []).append(i)
+            # one task per worker and chunk, on the data that worker holds: tasks per round ~ logs / GATHER_CHUNK
+            batches = [idx[j:j + GATHER_CHUNK] for idx in by_worker.values() for j in range(0, len(idx), GATHER_CHUNK)]
+            futures = [self.client.submit(_each_batch, fn, [kept[i] for i in b], extra, [own[i] for i in b],
+                                          pure=False) for b in batches]
+            try:
+                got = self.client.gather(futures)
+            except Exception as e:
+                raise ValueError(f"{getattr(fn, '__name__', fn)} on a log's statistics: "
+                                 f"{type(e).__name__}: {e}") from None
+            finally:
+                self.client.cancel(futures)
+            out: dict[int, Any] = {}
+            for b, results in zip(batches, got, strict=True):
+                out.update(zip(b, results, strict=True))
+            yield from (out[i] for i in window)
 
     def drop(self, kept: Sequence[Any]) -> None:
         self.client.cancel(list(kept))
