@@ -75,7 +75,7 @@ CATALOGUE: dict[str, tuple[lp.Fault, str, str, float]] = {
     "SSA bias +1 deg": (lp.Fault("ssa_bias", ONSET, 1 * DEG, t_end=ONSET + 10), "ssa", "bias", 2.0),
     "AoA bias +3 deg to the end": (lp.Fault("aoa_bias", ONSET, 3 * DEG), "aoa", "bias", 2.0),
 }
-SETTINGS = ("paper", "calibrated", "adaptive")
+SETTINGS = ("paper", "calibrated", "adaptive", "synthetic")
 FREE_TURB = ("none", "very_light", "light", "light")  # cycled over the fault-free held-out flights
 
 
@@ -126,18 +126,22 @@ def make_log(j: Job) -> tuple[str, float | None]:
     return j.path, rec.crash_t
 
 
-def calibrate(job: tuple[str, list[str], str, bool, bool]) -> tuple[str, str]:
+def calibrate(job: tuple[str, list[str], str, str, bool]) -> tuple[str, str]:
     """`groundfdi calibrate --pipeline airdata` (the CLI, as a user runs it) from the user-style
-    profile, with ``adapt_thresholds`` switched on when ``adaptive``; (profile, report)."""
+    profile, with ``adapt_thresholds`` switched on for the settings ``adaptive`` and ``synthetic``,
+    and ``synthetic_angles`` for ``synthetic``; (profile, report)."""
     from groundfdi.profile.edit import set_values
 
-    airframe, logs, out, adaptive, reuse = job
+    airframe, logs, out, setting, reuse = job
     if reuse and Path(out).is_file():
         return out, f"(calibrated profile {out} reused)"
     src = PROFILES / f"{airframe}.toml"
-    if adaptive:
-        src = set_values(src, Path(out).with_suffix(".start.toml"), {"pipelines.airdata.adapt_thresholds": True},
-                         "the adaptive setting of benchmarks/airdata_field_eval.py")
+    switches = {"adaptive": {"pipelines.airdata.adapt_thresholds": True},
+                "synthetic": {"pipelines.airdata.adapt_thresholds": True,
+                              "pipelines.airdata.synthetic_angles": True}}.get(setting)
+    if switches:
+        src = set_values(src, Path(out).with_suffix(".start.toml"), switches,
+                         f"the {setting} setting of benchmarks/airdata_field_eval.py")
     cmd = [sys.executable, "-m", "groundfdi.cli", "calibrate", *logs, "--pipeline", "airdata",
            "--profile", str(src), "--out", out]
     r = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT,
@@ -324,10 +328,9 @@ def main() -> None:
               f"({time.perf_counter() - t0:.0f} s)", flush=True)
         profiles = {("paper", af): str(PROFILES / f"{af}.toml") for af in airframes}
         reports: dict[str, str] = {}
-        cj = [(af, [j.path for j in cal[af]], str(work / f"{af}.{s}.toml"), s == "adaptive",
-               a.reuse_calibration) for s in fitted for af in airframes]
-        for (af, _, prof, adaptive, _), (_, rep) in zip(cj, pool.map(calibrate, cj, chunksize=1), strict=True):
-            s = "adaptive" if adaptive else "calibrated"
+        cj = [(af, [j.path for j in cal[af]], str(work / f"{af}.{s}.toml"), s, a.reuse_calibration)
+              for s in fitted for af in airframes]
+        for (af, _, prof, s, _), (_, rep) in zip(cj, pool.map(calibrate, cj, chunksize=1), strict=True):
             profiles[(s, af)], reports[f"{af} ({s})"] = prof, rep
         if cj:
             print(f"calibrated ({time.perf_counter() - t0:.0f} s)", flush=True)

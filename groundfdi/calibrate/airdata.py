@@ -109,8 +109,8 @@ def calibrate(logs: list[Path], profile_path: Path, out_path: Path, pfa_per_hour
         raise ValueError(f"{profile_path}: pipelines.run has no airdata")
     params: AirdataParams = prof.pipelines["airdata"]
     # collect C with the FDI switched off, so that no (false) flag changes the filter's updates
-    probe = replace(prof, run=["airdata"], pipelines={**prof.pipelines,
-                                                      "airdata": replace(params, threshold=[1e30, 1e30, 1e30])})
+    fdi_off = replace(params, threshold=[1e30, 1e30, 1e30], synthetic_angles=False)
+    probe = replace(prof, run=["airdata"], pipelines={**prof.pipelines, "airdata": fdi_off})
     stats = [x for x in mapper(log_statistics, [(log, probe) for log in logs]) if x is not None]
     if not stats:
         raise ValueError("calibrate: no airdata series in the logs (is the profile's airdata running?)")
@@ -128,6 +128,12 @@ def calibrate(logs: list[Path], profile_path: Path, out_path: Path, pfa_per_hour
     note = (f"calibrated on {len(logs)} fault-free log(s), {seconds / 3600:.2f} h, "
             f"{pfa_per_hour:g} false alarms/h")
     values |= {"pipelines.airdata.threshold": T, "pipelines.airdata.eta": eta}
+    synth_lines: list[str] = []
+    if params.synthetic_angles:
+        from .airdata_synthetic import fit as fit_synthetic
+
+        synth, synth_lines = fit_synthetic(logs, probe, params, mapper)
+        values |= synth
     set_values(profile_path, out_path, values, note)
     lines = [f"airdata: {note}"]
     for i, suf in enumerate(SERIES_SUFFIX):
@@ -135,4 +141,4 @@ def calibrate(logs: list[Path], profile_path: Path, out_path: Path, pfa_per_hour
                      f"eta = {eta[i]:.3g} (was {params.eta[i]:.3g}); max C seen {np.max(C[:, i]):.4g}"
                      + (f"; + {values['pipelines.airdata.turbulence_gain'][i]:.4g} I^2" if params.adapt_thresholds
                         else ""))
-    return "\n".join(lines)
+    return "\n".join(lines + synth_lines)

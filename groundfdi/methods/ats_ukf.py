@@ -243,10 +243,13 @@ class AtsUkf:
         return yh, Pxy, Pyy
 
     # --- the full step ----------------------------------------------------------------------
-    def step(self, u: np.ndarray, y: np.ndarray, dt: float, avail: np.ndarray | None = None) -> StepResult:
+    def step(self, u: np.ndarray, y: np.ndarray, dt: float, avail: np.ndarray | None = None,
+             force: np.ndarray | None = None) -> StepResult:
         """One filter step with IMU input ``u`` (6,) at t_k, output ``y`` (6,), interval ``dt``.
 
-        ``avail`` (6,) bool: outputs renewed since the last step (None: all)."""
+        ``avail`` (6,) bool: outputs renewed since the last step (None: all). ``force`` (3,) bool:
+        sensors flagged by another residual generator (``synthetic_angles``): F_A,i is set for
+        them as if C_ii > T_i (the ATS variant after its initial update only)."""
         cfg = self.config
         Xp, xp, Pp = self.time_update(u, dt)
         if self.vane is None:
@@ -286,6 +289,8 @@ class AtsUkf:
                 self.mode = MODE_UKF  # from the next step on
         elif cfg.variant == "ats":
             hit = self.C > self.T
+            if force is not None:
+                hit = hit | force
             if cfg.hold_z > 0:
                 hit |= self.flags & (np.abs(self._fbuf.mean(axis=0)) > cfg.hold_z * self.f_std)
             self.flags = hit if obs is None else np.where(air, hit, self.flags)

@@ -43,6 +43,7 @@ from ..atmosphere import tas_from_ias
 from ..events import Verdict
 from ..methods.airdata_model import P_FAULTS
 from ..methods.ats_ukf import MODE_INIT, MODE_NAMES, AtsUkf
+from ..methods.synthetic_angles import flight_path_alpha, regressors
 from ..methods.turbulence_index import TurbulenceIndex
 from ..pipeline import Pipeline, register
 from ..signals import SignalState
@@ -56,6 +57,8 @@ STATE_SERIES = ("V", "alpha", "beta", "phi", "theta", "psi")
 LABEL = ("AIRSPEED", "AOA", "SSA")
 OUTPUTS = ("airspeed", "aoa", "ssa", "roll", "pitch", "yaw")
 IMU = ("ax", "ay", "az", "gyro_x", "gyro_y", "gyro_z")
+PATH_MAX_AGE_S = 0.5  # s, GPS down velocity older than this: no flight-path alpha (GPS at >= 5 Hz)
+RHO0 = 1.225  # kg/m^3, ISA sea level: qbar when the log has no density (TAS airframes without baro)
 START_GRACE_S = 5.0  # s, a required signal never heard is not "stale" this long after the start
 
 
@@ -99,6 +102,9 @@ class AirdataPipeline(Pipeline):
         self._tuning = params.tuning()
         self._config = params.config()
         self._vane = params.vane()
+        self._synth = params.synthetic()
+        self._record_regressors = params.synthetic_angles and not params.synthetic_coef  # for calibrate
+        self._force: np.ndarray | None = None
         self.filter: AtsUkf | None = None
         self._pend: tuple[float, np.ndarray] | None = None
         self._t_epoch = math.nan
@@ -155,6 +161,9 @@ class AirdataPipeline(Pipeline):
         self._t_epoch = math.nan
         self._last_used = dict.fromkeys(OUTPUTS, -math.inf)
         self.series["mode"] = float(MODE_INIT)
+        self._force = None
+        if self._synth is not None:
+            self._synth.reset()
         for tr in self._tracks:
             tr.restart()
 
@@ -226,7 +235,7 @@ class AirdataPipeline(Pipeline):
             f.T = self._T0 + self._k_turb * self.series["turb"]
             self._T = tuple(f.T.tolist())
         try:
-            r = f.step(u, y, dt, avail)
+            r = f.step(u, y, dt, avail, self._force)
         except np.linalg.LinAlgError:  # covariance no longer positive definite: start again
             self._restart()
             self.restarts += 1
@@ -244,6 +253,8 @@ class AirdataPipeline(Pipeline):
             s["fhat_" + suf] = fh[i]
             s["f_" + suf] = fb[i]
             s["FA_" + suf] = float(flags[i])
+        if r.mode != MODE_INIT and self._synth is not None:
+            self._synthetic(te, u, y, avail, sig)
         if r.mode == MODE_INIT:
             for suf in SERIES_SUFFIX:
                 s["D_" + suf] = 0.0
@@ -260,7 +271,7 @@ class AirdataPipeline(Pipeline):
             if d and tr.classified:
                 est = tr.characterise()[0]
                 part, short = _fmt(i, est)
-                why = (f"C={C[i]:.3g} > T={self._T[i]:.3g}" if C[i] > self._T[i] else
+                why = (f"C={C[i]:.3g} > T={self._T[i]:.3g}" if C[i] > self._T[i] else self._why_synthetic(i) or
                        f"held: the estimate significant, C={C[i]:.3g} <= T={self._T[i]:.3g}")  # hold_z
                 msg = f"{SENSORS[i]} sensor fault, {part} ({why}" + (", oscillation" if ofc else "") + ")"
                 out.append(Verdict(FAULTS[i], SENSORS[i], True, "critical", msg, short, est,
@@ -269,6 +280,40 @@ class AirdataPipeline(Pipeline):
                 out.append(Verdict(FAULTS[i], SENSORS[i], False, "critical",
                                    evidence={"C": C[i], "T": self._T[i]}))
         return out
+
+    def _synthetic(self, te: float, u: np.ndarray, y: np.ndarray, avail: np.ndarray, sig: SignalState) -> None:
+        """The second residual generator (methods.synthetic_angles) on this epoch's vanes, with the
+        filter's airspeed (fault-corrected once the airspeed sensor is flagged); its flags set the
+        filter's F_A at the next step."""
+        if not (avail[1] and avail[2]):
+            return
+        v, tm = sig.value, sig.time
+        V = float(self.filter.x[0]) if self.filter is not None else y[0]
+        qbar = 0.5 * v.get("rho", RHO0) * V * V
+        path_ok = te - tm.get("vd", -math.inf) <= PATH_MAX_AGE_S
+        a_path = flight_path_alpha(y[4], y[3], y[2], v.get("vd", 0.0), V) if path_ok else math.nan
+        rows = regressors(u[1], u[2], u[3], u[4], u[5], V, qbar, a_path)[0]
+        syn, s = self._synth, self.series
+        fl = syn.update(te, float(y[1]), float(y[2]), rows, path_ok)
+        if self._record_regressors:  # calibrate fits the coefficients on the smoothed columns
+            for k, name in enumerate(("lift", "path", "side")):
+                for j in range(1, 4):
+                    s[f"x{j}_{name}"] = float(syn.rows[k, j])
+                s[f"y_{name}"] = float(syn.y[k])
+            s["noise_x"] = syn.regressor_noise(self.params.sigma_accel, qbar)
+            return
+        d = syn.deviation
+        s["d_lift"], s["d_path"], s["d_side"], s["llr_path"] = float(d[0]), float(d[1]), float(d[2]), syn.llr
+        self._force = np.array([False, bool(fl[0]), bool(fl[1])])
+
+    def _why_synthetic(self, i: int) -> str:
+        """The message part of a flag set by the synthetic angles ("" if not theirs)."""
+        if self._synth is None or i == 0 or not self._synth.flags[i - 1]:
+            return ""
+        d = self._synth.deviation
+        dev, what = (d[0], "the lift and the flight path") if i == 1 else (d[2], "the side force")
+        return (f"the vane {math.degrees(dev):+.1f} deg from {what}, "
+                f"> {math.degrees(self._synth.threshold[i - 1]):.1f} deg")
 
     # ---- dashboard (Pipeline.display / state_text)
     def display(self, sig: SignalState) -> list[tuple[str, float | None, str]]:

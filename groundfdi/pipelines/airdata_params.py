@@ -5,9 +5,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from ..alarms import AlarmPolicy
 from ..methods.airdata_model import VaneModel
 from ..methods.ats_ukf import AtsConfig, UkfTuning
+from ..methods.synthetic_angles import SyntheticAngleMonitor
 from ..schema import param
 
 LU = "Lu et al. 2016"
@@ -105,12 +108,39 @@ class AirdataParams:
     max_gap_s: float = param(0.5, doc="IMU gap after which the filter restarts", units="s", lo=0.01)
     meas_max_lag_s: float = param(0.05, doc="measurements older than this before the filter epoch are "
                                   "not used in its update", units="s", lo=0.0)
+    synthetic_angles: bool = param(False, doc="second residual generator (methods.synthetic_angles): the "
+                                   "AoA vane against the lift and the flight path, the sideslip vane against "
+                                   "the side force; a flag sets the filter's F_A,i. Needs synthetic_coef (fitted "
+                                   "by calibrate; until then the regressors are only recorded)")
+    synthetic_coef: list[float] = param([], doc="12 coefficients [a_0..a_3 lift, k_0..k_3 flight path, "
+                                        "b_0..b_3 side force] of the vane models of methods.synthetic_angles, "
+                                        "fitted by calibrate; empty = not fitted")
+    synthetic_threshold: list[float] = param([0.0175, 0.0175], doc="T_alpha, T_beta on the low-passed, "
+                                             "baselined vane-minus-model deviations (fitted by calibrate)",
+                                             units="rad")
+    synthetic_sigma_path: float = param(0.01, doc="fault-free spread of the flight-path deviation (fitted "
+                                        "by calibrate)", units="rad", lo=1e-6)
+    synthetic_margin: float = param(2.0, doc="log-likelihood ratio by which 'the AoA vane is off' must "
+                                    "explain the flight path better than 'the configuration changed'", lo=0.0)
+    synthetic_fit_z: float = param(3.0, doc="and explain it within this many sigma_path", lo=0.0)
+    synthetic_tau_s: list[float] = param([0.5, 2.0], doc="low-pass time constants of the lift / side-force "
+                                         "and of the flight-path residuals (vibration, vane noise and, for the "
+                                         "GPS flight path, gusts out)", units="s")
+    synthetic_baseline_tau_s: float = param(120.0, doc="slow baseline of each deviation (what the fitted "
+                                            "model misses slowly: fuel burn, density), frozen while flagged",
+                                            units="s", lo=1.0)
     alarm: AlarmPolicy = param(AlarmPolicy(raise_s=0.0, clear_s=2.0),
                                doc="alarm policy (no raise delay: the verdict itself waits until the kind is known)")
 
     def validate(self) -> None:
         for name in ("q_air", "eta", "threshold", "ofc_threshold", "turbulence_gain", "turbulence_tau_s"):
             _three(name, getattr(self, name))
+        if self.synthetic_coef and len(self.synthetic_coef) != 12:
+            raise ValueError(f"synthetic_coef: 12 values or none, got {len(self.synthetic_coef)}")
+        if len(self.synthetic_threshold) != 2 or min(self.synthetic_threshold) <= 0:
+            raise ValueError("synthetic_threshold: 2 positive values [alpha, beta]")
+        if len(self.synthetic_tau_s) != 2 or min(self.synthetic_tau_s) <= 0:
+            raise ValueError("synthetic_tau_s: 2 positive time constants")
         if self.init_state and len(self.init_state) != 6:
             raise ValueError(f"init_state: 6 values or none, got {len(self.init_state)}")
         if len(self.p0) != 6 or min(self.p0) <= 0:
@@ -136,6 +166,17 @@ class AirdataParams:
                          threshold=(self.threshold[0], self.threshold[1], self.threshold[2]),
                          variant=self.variant, fault_columns=self.fault_columns,
                          rewind_s=self.rewind_s, hold_z=self.hold_z)
+
+    def synthetic(self) -> SyntheticAngleMonitor | None:
+        """The second residual generator when switched on (without coefficients it only smooths
+        the readings and regressors for calibrate to fit)."""
+        if not self.synthetic_angles:
+            return None
+        return SyntheticAngleMonitor(np.array(self.synthetic_coef) if self.synthetic_coef else None,
+                                     (self.synthetic_threshold[0], self.synthetic_threshold[1]),
+                                     self.synthetic_sigma_path, self.synthetic_margin, self.synthetic_fit_z,
+                                     self.synthetic_tau_s[0], self.synthetic_tau_s[1],
+                                     self.synthetic_baseline_tau_s)
 
     def vane(self) -> VaneModel | None:
         if self.measurement_model != "vane":

@@ -1,0 +1,186 @@
+"""Synthetic angle of attack and sideslip: the vanes against the lift, the side force and the
+flight path (issue 17), a second residual generator beside the ATS-UKF.
+
+Symbols: qbar = rho V^2 / 2 dynamic pressure (V true airspeed), f = (f_x, f_y, f_z) body specific
+force (accelerometers), (p, q, r) body rates, (phi, theta) roll and pitch, v_d GPS down velocity,
+gamma = asin(-v_d / V) the flight path against the air mass (no vertical wind).
+
+**Lift and side force.** The aircraft's own response to the air it flies in is in its
+accelerometers. The linear aerodynamics of the clean configuration,
+``m (-f_z) = qbar S (C_L0 + C_La alpha)`` and ``m f_y = qbar S C_Yb beta``, give alpha and beta
+from f and qbar. A vane does not read the angle at the c.g.: up-wash and alignment scale and
+shift it, a boom at (x, y, z) adds (p y - q x) / V and (r x - p z) / V. So the reading the
+airframe should give is linear in a few regressors:
+
+    alpha_lift = a_0 + a_1 (-f_z / qbar) + a_2 p / V + a_3 q / V
+    beta_side  = b_0 + b_1 (f_y / qbar)  + b_2 r / V + b_3 p / V
+
+with (a, b) fitted per airframe by least squares on fault-free flights (``groundfdi calibrate
+--pipeline airdata``; a_1 = m / (S C_La), b_1 = m / (S C_Yb): a fitted, not a published, model of
+the standard model-based AoA monitor of transport aircraft). A gust changes alpha and the lift
+together, so ``vane - alpha_lift`` does not carry the turbulence that the kinematic model's
+innovations do; a vane fault moves it by the fault itself.
+
+**Flight path.** What the lift cannot tell from a vane fault is a change of configuration
+(flaps, a store, an iced wing: the same vane reading at another lift). The attitude and the GPS
+flight path give alpha without any aerodynamics, from
+``sin gamma = cos a cos b sin theta - (sin phi sin b + cos phi sin a cos b) cos theta``
+solved for a = alpha_path; a vertical gust moves it (w_g / V), a configuration change does not.
+The vane model is the same form, ``alpha_kin = k_0 + k_1 alpha_path + k_2 p / V + k_3 q / V``.
+
+**Decision.** Each residual (vane minus its model) is low-passed (first order: vibration and vane
+noise out, ``tau_s`` lift, ``tau_path_s`` flight path) and taken against a slow baseline
+(first order ``baseline_tau_s``, frozen while flagged: fuel burn, a density error, not a fault
+that comes within seconds): the deviations d_lift, d_path. The sideslip vane is flagged while
+``|d_side| > T_beta``. The AoA vane is flagged while ``|d_lift| > T_alpha`` **and** the flight
+path agrees that the vane, not the aircraft, changed: the hypothesis "vane off by d_lift" (d_path
+~ d_lift) explains d_path better than "configuration changed" (d_path ~ 0) by a log-likelihood
+ratio ``(d_path^2 - (d_path - d_lift)^2) / (2 sigma_path^2) > margin``, sigma_path the fault-free
+spread of d_path, and it explains it at all, ``|d_path - d_lift| < fit_z sigma_path`` (a strong
+vertical gust moves d_path far from both). A gust (d_lift ~ 0), a flap change (d_path ~ 0) and a pitot fault (it scales
+qbar, so d_lift moves but d_path does not) are none of them an AoA fault.
+
+Limits (docs/airdata.md): the elevator's and rudder's own lift and side force and the
+propeller's slipstream are not regressors (telemetry seldom carries the surfaces); without a
+fresh GPS down velocity the AoA test is off (no agreement, no flag).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+N_COEF = 4
+MIN_QBAR = 50.0  # Pa (9 m/s at sea level): the ratio f / qbar is not formed below it
+
+
+def flight_path_alpha(theta: np.ndarray | float, phi: np.ndarray | float, beta: np.ndarray | float,
+                      vd: np.ndarray | float, v: np.ndarray | float) -> np.ndarray:
+    """alpha from attitude, sideslip and the flight path gamma = asin(-v_d / V) (module docstring):
+    A cos a - B sin a = sin gamma + sin phi sin b cos theta with A = cos b sin theta,
+    B = cos phi cos b cos theta, i.e. R cos(a + delta) = rhs, R = hypot(A, B), delta = atan2(B, A)."""
+    theta, phi, beta, vd, v = (np.asarray(x, float) for x in (theta, phi, beta, vd, v))
+    sg = np.clip(-vd / np.maximum(v, 1.0), -1.0, 1.0)
+    cb = np.cos(beta)
+    a = cb * np.sin(theta)
+    b = np.cos(phi) * cb * np.cos(theta)
+    rhs = sg + np.sin(phi) * np.sin(beta) * np.cos(theta)
+    big_r = np.hypot(a, b)
+    return np.arccos(np.clip(rhs / np.maximum(big_r, 1e-9), -1.0, 1.0)) - np.arctan2(b, a)
+
+
+def regressors(fy: np.ndarray | float, fz: np.ndarray | float, p: np.ndarray | float,
+               q: np.ndarray | float, r: np.ndarray | float, v: np.ndarray | float,
+               qbar: np.ndarray | float, alpha_path: np.ndarray | float) -> np.ndarray:
+    """Rows of the three linear vane models (one formula for the pipeline and the calibration):
+    (n, 3, 4) for [lift, path, side], each row [1, x, rate_1 / V, rate_2 / V]."""
+    fy, fz, p, q, r, v, qbar, ap = (np.atleast_1d(np.asarray(x, float))
+                                    for x in (fy, fz, p, q, r, v, qbar, alpha_path))
+    qb = np.maximum(qbar, MIN_QBAR)
+    vv = np.maximum(v, 1.0)
+    one = np.ones_like(qb)
+    pv, qv, rv = p / vv, q / vv, r / vv
+    lift = np.stack([one, -fz / qb, pv, qv], axis=-1)
+    path = np.stack([one, ap, pv, qv], axis=-1)
+    side = np.stack([one, fy / qb, rv, pv], axis=-1)
+    return np.stack([lift, path, side], axis=1)
+
+
+def solve_models(normal: np.ndarray, noise: np.ndarray) -> np.ndarray:
+    """Coefficients (3, 4) from pooled normal equations ``normal`` (3, 4, 5) = [X^T X | X^T y]
+    per model, with the regressor noise ``noise`` (3,) (the summed variance of the noise on each
+    model's x column) taken off the diagonal: least squares corrected for errors in variables
+    (the accelerometer noise in f / qbar would otherwise flatten the slopes)."""
+    out = np.empty((3, N_COEF))
+    for k in range(3):
+        A = normal[k, :, :N_COEF].copy()
+        A[1, 1] -= noise[k]
+        out[k] = np.linalg.lstsq(A, normal[k, :, N_COEF], rcond=None)[0]
+    return out
+
+
+def likelihood_margin(d_lift: np.ndarray | float, d_path: np.ndarray | float,
+                      sigma_path: float) -> np.ndarray:
+    """Log-likelihood ratio of "the vane is off by d_lift" over "the configuration changed" given
+    the flight-path deviation: (d_path^2 - (d_path - d_lift)^2) / (2 sigma_path^2)."""
+    d_lift, d_path = np.asarray(d_lift, float), np.asarray(d_path, float)
+    return (d_path * d_path - (d_path - d_lift) ** 2) / (2.0 * sigma_path * sigma_path)
+
+
+class SyntheticAngleMonitor:
+    """The three low-passed, baselined residuals and the two vane flags (module docstring).
+
+    The models are linear, so the low-passed residual is the low-passed reading minus the model
+    of the low-passed regressors: the filter runs on the readings and the rows (``smooth``), and
+    ``calibrate`` fits the coefficients on the same smoothed columns, so the engine vibration on
+    the accelerometers is out of the regressors too and does not flatten the fitted slopes
+    (errors in variables)."""
+
+    def __init__(self, coef: np.ndarray | None, threshold: tuple[float, float], sigma_path: float,
+                 margin: float, fit_z: float, tau_s: float, tau_path_s: float, baseline_tau_s: float) -> None:
+        self.coef = None if coef is None else np.asarray(coef, float).reshape(3, N_COEF)
+        self.threshold = threshold
+        self.sigma_path = sigma_path
+        self.margin = margin
+        self.fit_z = fit_z
+        self.tau = np.array([tau_s, tau_path_s, tau_s])
+        self.baseline_tau_s = baseline_tau_s
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the filters (the air-data filter restarted); the baseline starts at 0, the model."""
+        self._t = math.nan
+        self._dt = 0.0
+        self.y = np.zeros(3)  # smoothed [alpha, alpha, beta] readings (per model's time constant)
+        self.rows = np.zeros((3, N_COEF))  # smoothed regressors
+        self.baseline = np.zeros(3)
+        self.deviation = np.zeros(3)  # d_lift, d_path, d_side
+        self.flags = np.zeros(2, dtype=bool)  # aoa, sideslip
+        self.llr = 0.0
+
+    def smooth(self, t: float, alpha_m: float, beta_m: float, rows: np.ndarray, path_ok: bool) -> bool:
+        """Low-pass the readings and the rows (``rows`` (3, 4) from ``regressors``; the flight-path
+        row held while ``path_ok`` is false: no fresh GPS down velocity); False if the sample was
+        not used (not finite, not later than the last)."""
+        y = np.array([alpha_m, alpha_m, beta_m])
+        if not path_ok:
+            rows = rows.copy()
+            rows[1] = self.rows[1]
+        if not (np.all(np.isfinite(y)) and np.all(np.isfinite(rows))):
+            return False
+        if self._t != self._t:
+            self._t = t
+            self.y, self.rows = y, rows.copy()
+            return True
+        dt = t - self._t
+        if dt <= 0:
+            return False
+        self._t, self._dt = t, dt
+        k = 1.0 - np.exp(-dt / self.tau)
+        self.y = self.y + k * (y - self.y)
+        self.rows = self.rows + k[:, None] * (rows - self.rows)
+        return True
+
+    def regressor_noise(self, sigma_accel: float, qbar: float) -> float:
+        """Variance of the accelerometer noise in the smoothed f / qbar regressors: white noise
+        of ``sigma_accel`` through the first-order filter of gain k has variance
+        sigma^2 k / (2 - k) (k of the last sample interval, 0 before it)."""
+        k = 1.0 - math.exp(-self._dt / self.tau[0]) if self._dt > 0 else 0.0
+        return sigma_accel * sigma_accel * k / (2.0 - k) / max(qbar, MIN_QBAR) ** 2
+
+    def update(self, t: float, alpha_m: float, beta_m: float, rows: np.ndarray, path_ok: bool) -> np.ndarray:
+        """Add the sample at ``t``; returns the flags [aoa, sideslip] (a new array)."""
+        t_prev = self._t
+        if not self.smooth(t, alpha_m, beta_m, rows, path_ok) or t_prev != t_prev or self.coef is None:
+            return self.flags.copy()
+        d = self.y - np.einsum("kj,kj->k", self.rows, self.coef) - self.baseline
+        self.deviation = d
+        self.llr = float(likelihood_margin(d[0], d[1], self.sigma_path))
+        fits = abs(d[1] - d[0]) < self.fit_z * self.sigma_path  # the vane hypothesis explains the path
+        self.flags = np.array([path_ok and abs(d[0]) > self.threshold[0] and self.llr > self.margin and fits,
+                               abs(d[2]) > self.threshold[1]])
+        frozen = np.array([self.flags[0], self.flags[0], self.flags[1]])
+        kb = 1.0 - math.exp(-(t - t_prev) / self.baseline_tau_s)
+        self.baseline = np.where(frozen, self.baseline, self.baseline + kb * d)
+        return self.flags.copy()

@@ -1,0 +1,130 @@
+"""The synthetic angles (methods/synthetic_angles.py): the flight-path alpha against an independent
+rotation, and the decision on seeded point-mass data: a vane fault flagged, a gust, a flap change
+and a pitot bias not."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from groundfdi.methods.synthetic_angles import (
+    SyntheticAngleMonitor,
+    flight_path_alpha,
+    likelihood_margin,
+    regressors,
+    solve_models,
+)
+
+
+def test_flight_path_alpha_inverts_the_body_air_velocity() -> None:
+    rng = np.random.default_rng(7)
+    for _ in range(300):
+        a, b = rng.uniform(-0.1, 0.25), rng.uniform(-0.15, 0.15)
+        phi, theta, psi = rng.uniform(-0.9, 0.9), rng.uniform(-0.3, 0.4), rng.uniform(-3, 3)
+        vb = 40.0 * np.array([math.cos(a) * math.cos(b), math.sin(b), math.sin(a) * math.cos(b)])
+        vned = Rotation.from_euler("ZYX", [psi, theta, phi]).as_matrix() @ vb
+        assert float(flight_path_alpha(theta, phi, b, vned[2], 40.0)) == pytest.approx(a, abs=1e-9)
+
+
+def test_likelihood_margin_sides() -> None:
+    s = math.radians(0.3)
+    d = math.radians(1.0)
+    assert likelihood_margin(d, d, s) > 2.0  # the path agrees: the vane
+    assert likelihood_margin(d, 0.0, s) < -2.0  # the path did not move: the configuration
+    assert likelihood_margin(d, -d, s) < 0.0
+
+
+# ---------------------------------------------------------------- seeded point-mass flight
+M, S, CL0, CLA, CYB = 750.0, 14.9, 0.3, 4.9, -0.35
+RHO, DT = 1.2, 0.02
+C_UP, C_A0, X_V, Y_V = 0.08, 0.005, 0.6, 4.6
+
+
+def flight(n: int, seed: int, gust: float = 0.0, flap_cl: float = 0.0, vane_bias: float = 0.0,
+           pitot: float = 0.0, onset: int = 0) -> dict[str, np.ndarray]:
+    """Level flight at 45 m/s with a weave in bank and speed; from ``onset`` on: a vertical gust
+    (``gust`` m/s), a flap lift increment, a vane bias, a pitot bias."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) * DT
+    after = t >= onset * DT
+    V = 45.0 + 3.0 * np.sin(2 * np.pi * t / 60.0)
+    phi = 0.4 * np.sin(2 * np.pi * t / 40.0)
+    p = np.gradient(phi, DT)
+    q = 0.02 * np.sin(2 * np.pi * t / 7.0)
+    r = 9.81 * np.tan(phi) / V
+    qbar = 0.5 * RHO * V * V
+    cl = M * 9.81 / np.cos(phi) / (qbar * S)
+    dcl = flap_cl * after
+    alpha = (cl - CL0 - dcl) / CLA  # the autopilot holds the lift
+    w_g = gust * after * np.sin(2 * np.pi * t / 3.0)
+    alpha_air = alpha + w_g / V  # the gust: air-relative alpha changes, the lift with it
+    fz = -qbar * S * (CL0 + dcl + CLA * alpha_air) / M + 0.25 * rng.standard_normal(n)
+    beta = 0.01 * np.sin(2 * np.pi * t / 11.0)
+    fy = qbar * S * CYB * beta / M + 0.25 * rng.standard_normal(n)
+    theta = alpha  # level: gamma = 0 (inertial path), the gust is air motion
+    vd = 0.05 * rng.standard_normal(n)
+    alpha_v = (1 + C_UP) * alpha_air + C_A0 + (p * Y_V - q * X_V) / V + vane_bias * after
+    alpha_v += math.radians(0.15) * rng.standard_normal(n)
+    beta_v = beta + math.radians(0.15) * rng.standard_normal(n)
+    v_m = V + pitot * after
+    return {"t": t, "V": v_m, "qbar": 0.5 * RHO * v_m * v_m, "fy": fy, "fz": fz, "p": p, "q": q, "r": r,
+            "phi": phi, "theta": theta, "vd": vd, "alpha_v": alpha_v, "beta_v": beta_v}
+
+
+def fitted_monitor() -> SyntheticAngleMonitor:
+    """Coefficients by least squares on the smoothed columns of a fault-free flight, thresholds
+    as calibrate sets them (groundfdi/calibrate/airdata_synthetic.py)."""
+    f = flight(30000, seed=1)
+    mon = SyntheticAngleMonitor(None, (1e30, 1e30), 1.0, 2.0, 3.0, 0.5, 2.0, 120.0)
+    ys, rows, noise = [], [], 0.0
+    for k in range(len(f["t"])):
+        run(mon, f, k)
+        ys.append(mon.y.copy())
+        rows.append(mon.rows.copy())
+        noise += mon.regressor_noise(0.25, f["qbar"][k])
+    Y, X = np.array(ys), np.array(rows)
+    normal = np.concatenate([np.einsum("nki,nkj->kij", X, X), np.einsum("nki,nk->ki", X, Y)[:, :, None]], axis=2)
+    mon.coef = solve_models(normal, np.array([noise, 0.0, noise]))
+    mon.reset()
+    dev = np.array([run(mon, f, k)[1] for k in range(len(f["t"]))])[1000:]
+    mon.threshold = (1.25 * np.abs(dev[:, 0]).max(), 1.25 * np.abs(dev[:, 2]).max())
+    mon.sigma_path = float(np.sqrt(np.mean(dev[:, 1] ** 2)))
+    return mon
+
+
+def run(mon: SyntheticAngleMonitor, f: dict[str, np.ndarray], k: int) -> tuple[np.ndarray, np.ndarray]:
+    ap = flight_path_alpha(f["theta"][k], f["phi"][k], f["beta_v"][k], f["vd"][k], f["V"][k])
+    rows = regressors(f["fy"][k], f["fz"][k], f["p"][k], f["q"][k], f["r"][k], f["V"][k], f["qbar"][k], ap)[0]
+    return mon.update(f["t"][k], f["alpha_v"][k], f["beta_v"][k], rows, True), mon.deviation.copy()
+
+
+def flags_of(f: dict[str, np.ndarray], mon: SyntheticAngleMonitor) -> np.ndarray:
+    mon.reset()
+    return np.array([run(mon, f, k)[0] for k in range(len(f["t"]))])
+
+
+@pytest.fixture(scope="module")
+def monitor() -> SyntheticAngleMonitor:
+    return fitted_monitor()
+
+
+def test_fit_recovers_the_lift_slope_and_the_boom(monitor: SyntheticAngleMonitor) -> None:
+    a0, a1, a2, a3 = monitor.coef[0]
+    assert a1 == pytest.approx((1 + C_UP) * M / (S * CLA), rel=0.03)  # m / (S C_La), with the up-wash
+    assert a2 == pytest.approx(Y_V, rel=0.1) and a3 == pytest.approx(-X_V, abs=0.3)
+    assert monitor.coef[2][1] == pytest.approx(M / (S * CYB), rel=0.1)
+
+
+def test_vane_bias_flagged_gust_flap_and_pitot_not(monitor: SyntheticAngleMonitor) -> None:
+    n, onset = 9000, 3000
+    bias = flags_of(flight(n, 11, vane_bias=math.radians(1.0), onset=onset), monitor)
+    assert bias[onset + 150:, 0].mean() > 0.95  # within 3 s of the onset, then held
+    assert not bias[:onset, 0].any()
+    for kw in ({"gust": 3.0}, {"flap_cl": 0.15}, {"pitot": 3.0}):
+        fl = flags_of(flight(n, 12, onset=onset, **kw), monitor)
+        assert not fl[:, 0].any(), kw
+    side = flags_of(flight(n, 13, onset=onset), monitor)
+    assert not side[:, 1].any()
