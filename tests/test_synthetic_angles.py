@@ -12,6 +12,7 @@ from scipy.spatial.transform import Rotation
 
 from groundfdi.methods.synthetic_angles import (
     SyntheticAngleMonitor,
+    SyntheticConfig,
     flight_path_alpha,
     likelihood_margin,
     regressors,
@@ -78,7 +79,7 @@ def fitted_monitor() -> SyntheticAngleMonitor:
     """Coefficients by least squares on the smoothed columns of a fault-free flight, thresholds
     as calibrate sets them (groundfdi/calibrate/airdata_synthetic.py)."""
     f = flight(30000, seed=1)
-    mon = SyntheticAngleMonitor(None, (1e30, 1e30), 1.0, 2.0, 3.0, 0.5, 2.0, 120.0)
+    mon = SyntheticAngleMonitor(None, SyntheticConfig(threshold=(1e30, 1e30), sigma_path=1.0))
     ys, rows, noise = [], [], 0.0
     for k in range(len(f["t"])):
         run(mon, f, k)
@@ -86,12 +87,12 @@ def fitted_monitor() -> SyntheticAngleMonitor:
         rows.append(mon.rows.copy())
         noise += mon.regressor_noise(0.25, f["qbar"][k])
     Y, X = np.array(ys), np.array(rows)
-    normal = np.concatenate([np.einsum("nki,nkj->kij", X, X), np.einsum("nki,nk->ki", X, Y)[:, :, None]], axis=2)
-    mon.coef = solve_models(normal, np.array([noise, 0.0, noise]))
+    mon.coef = solve_models(np.einsum("nki,nkj->kij", X, X), np.einsum("nki,nk->ki", X, Y),
+                            np.array([noise, 0.0, noise]), X[:, 0].T @ X[:, 1], X[:, 0].T @ Y[:, 1])
     mon.reset()
     dev = np.array([run(mon, f, k)[1] for k in range(len(f["t"]))])[1000:]
-    mon.threshold = (1.25 * np.abs(dev[:, 0]).max(), 1.25 * np.abs(dev[:, 2]).max())
-    mon.sigma_path = float(np.sqrt(np.mean(dev[:, 1] ** 2)))
+    mon.cfg.threshold = (1.25 * np.abs(dev[:, 0]).max(), 1.25 * np.abs(dev[:, 2]).max())
+    mon.cfg.sigma_path = float(np.sqrt(np.mean(dev[:, 1] ** 2)))
     return mon
 
 

@@ -1,14 +1,18 @@
 """Calibration of the ``airdata`` pipeline's synthetic angles (``synthetic_angles = true``): the
-vane models of ``methods.synthetic_angles`` by least squares, then their thresholds, on fault-free
-logs. Each log's part is of fixed size (normal equations, maxima, sums), so the pooled fit holds
-no log in memory and is the same however the logs are mapped.
+vane models of ``methods.synthetic_angles``, then their thresholds, on fault-free logs. Each log's
+part is of fixed size (sums of products, maxima), so the pooled fit holds no log in memory and is
+the same however the logs are mapped.
 
-1. Replay with the coefficients empty (the pipeline records the regressors and the vane readings
-   in its normal mode): per model X^T X (4, 4), X^T y (4,), the sample count; pooled and solved.
-2. Replay with the fitted coefficients and no thresholds: the deviations d_lift, d_path, d_side
-   as the pipeline forms them; ``T_alpha = margin max |d_lift|``, ``T_beta = margin max |d_side|``
-   (the largest fault-free deviation seen, as ``fit_thresholds`` bounds T from below) and
-   ``sigma_path`` the RMS of d_path.
+1. Replay with the coefficients empty (the pipeline records its smoothed regressors and vane
+   readings): per model the sums X^T X, X^T y, y^T y, the regressor noise, and Z^T X, Z^T y of
+   the flight path's instruments, over the armed samples (``settle_s`` after the filter's start,
+   in its normal mode); pooled and solved by ``solve_models``; ``sigma_path`` is the RMS of the
+   flight-path model's residual.
+2. Replay with the fitted coefficients and no thresholds: the deviations as the pipeline forms
+   them. ``T_alpha = margin max |d_lift|`` over the armed samples in which the flight path
+   supports an AoA-vane fault (the only samples in which the AoA test can flag),
+   ``T_beta = margin max |d_side|`` over all armed samples (the largest fault-free deviation the
+   test could have flagged, as ``fit_thresholds`` bounds T from below).
 """
 
 from __future__ import annotations
@@ -27,47 +31,45 @@ from .driver import record_log
 MODELS = ("lift", "path", "side")
 MARGIN = 1.25  # T above the largest fault-free deviation (as fit_thresholds' margin)
 MIN_SAMPLES = 500  # per model, over all logs (10 s at 50 Hz)
+SUMS = ("xx", "xy", "yy", "n", "noise", "zx", "zy")
 
 
-def _airdata_series(log: Path, probe: Any) -> dict[str, np.ndarray] | None:
+def _armed(log: Path, probe: Any, need: str) -> tuple[dict[str, np.ndarray], np.ndarray] | None:
     s = record_log(log, probe).series.get("airdata")
-    if not s or "mode" not in s:
+    if not s or need not in s:
         return None
-    return s
+    return s, (s["mode"] >= 1) & (s["syn_armed"] > 0)
 
 
-def normal_equations(log: Path, probe: Any) -> tuple[np.ndarray, np.ndarray] | None:
-    """Per model [X^T X | X^T y] (3, 4, 5) over the log's normal-mode samples and the summed
-    accelerometer-noise variance of the x column (3,) (none in the flight path's); None without any."""
-    s = _airdata_series(log, probe)
-    if s is None or "x1_lift" not in s:
+def model_sums(log: Path, probe: Any) -> dict[str, np.ndarray] | None:
+    """The log's fixed-size part of step 1 (module docstring); None without armed samples."""
+    got = _armed(log, probe, "x1_lift")
+    if got is None:
         return None
-    ok = s["mode"] >= 1
-    out = np.zeros((3, N_COEF, N_COEF + 1))
-    noise = np.zeros(3)
-    for k, name in enumerate(MODELS):
-        X = np.column_stack([np.ones(ok.sum())] + [s[f"x{j}_{name}"][ok] for j in range(1, N_COEF)])
-        y = s[f"y_{name}"][ok]
-        good = np.all(np.isfinite(X), axis=1) & np.isfinite(y)
-        X, y = X[good], y[good]
-        out[k, :, :N_COEF] = X.T @ X
-        out[k, :, N_COEF] = X.T @ y
-        if name != "path":
-            noise[k] = float(np.nansum(s["noise_x"][ok][good]))
-    return out, noise
+    s, ok = got
+    cols = {name: np.column_stack([np.ones(int(ok.sum()))] + [s[f"x{j}_{name}"][ok] for j in range(1, N_COEF)])
+            for name in MODELS}
+    ys = {name: s[f"y_{name}"][ok] for name in MODELS}
+    good = np.isfinite(s["noise_x"][ok])
+    for name in MODELS:
+        good &= np.all(np.isfinite(cols[name]), axis=1) & np.isfinite(ys[name])
+    X = np.stack([cols[n][good] for n in MODELS])  # (3, n, 4)
+    Y = np.stack([ys[n][good] for n in MODELS])  # (3, n)
+    noise = float(s["noise_x"][ok][good].sum())
+    return {"xx": np.einsum("kni,knj->kij", X, X), "xy": np.einsum("kni,kn->ki", X, Y),
+            "yy": np.einsum("kn,kn->k", Y, Y), "n": np.full(3, float(good.sum())),
+            "noise": np.array([noise, 0.0, noise]), "zx": X[0].T @ X[1], "zy": X[0].T @ Y[1]}
 
 
-def deviation_summary(log: Path, probe: Any) -> np.ndarray | None:
-    """[max |d_lift|, max |d_side|, sum d_path^2, n_path] over the log's normal-mode samples."""
-    s = _airdata_series(log, probe)
-    if s is None or "d_lift" not in s:
+def deviation_maxima(log: Path, probe: Any) -> np.ndarray | None:
+    """[max |d_lift| where the flight path supports a vane fault, max |d_side|] over the armed samples."""
+    got = _armed(log, probe, "d_lift")
+    if got is None:
         return None
-    ok = s["mode"] >= 1
-    dl, dp, ds = (s[k][ok] for k in ("d_lift", "d_path", "d_side"))
-    dl, ds, dp = dl[np.isfinite(dl)], ds[np.isfinite(ds)], dp[np.isfinite(dp)]
-    if dl.size == 0:
-        return None
-    return np.array([np.abs(dl).max(), np.abs(ds).max() if ds.size else 0.0, float(dp @ dp), dp.size])
+    s, ok = got
+    dl, ds, gate = s["d_lift"][ok], s["d_side"][ok], s["syn_gate"][ok] > 0
+    dl, ds = np.abs(dl[gate & np.isfinite(dl)]), np.abs(ds[np.isfinite(ds)])
+    return np.array([dl.max() if dl.size else 0.0, ds.max() if ds.size else 0.0])
 
 
 def fit(logs: list[Path], probe: Any, params: AirdataParams, mapper: Mapper) -> tuple[dict[str, Any], list[str]]:
@@ -75,32 +77,28 @@ def fit(logs: list[Path], probe: Any, params: AirdataParams, mapper: Mapper) -> 
     base = probe.pipelines["airdata"]
     fitting = replace(probe, pipelines={**probe.pipelines, "airdata": replace(base, synthetic_angles=True,
                                                                               synthetic_coef=[])})
-    parts = [x for x in mapper(normal_equations, [(log, fitting) for log in logs]) if x is not None]
-    if not parts:
-        raise ValueError("calibrate: no vane, IMU and GPS samples in flight for the synthetic angles")
-    ne, noise = sum(p[0] for p in parts), sum(p[1] for p in parts)
-    lines = []
-    for k, name in enumerate(MODELS):
-        n = int(round(ne[k, 0, 0]))
-        if n < MIN_SAMPLES:
-            raise ValueError(f"calibrate: {n} samples for the {name} model of the synthetic angles "
-                             f"(needs {MIN_SAMPLES}; is there GPS and are the vanes sent?)")
-    solved = solve_models(ne, noise)
-    coef = [float(v) for v in solved.ravel()]
-    for k, name in enumerate(MODELS):
-        lines.append(f"  synthetic {name:4s} model: " + ", ".join(f"{v:.4g}" for v in solved[k])
-                     + f" ({int(round(ne[k, 0, 0]))} samples)")
+    parts = [x for x in mapper(model_sums, [(log, fitting) for log in logs]) if x is not None]
+    tot = {k: sum(p[k] for p in parts) for k in SUMS} if parts else {}
+    n = int(tot["n"][0]) if parts else 0
+    if n < MIN_SAMPLES:
+        raise ValueError(f"calibrate: {n} samples in flight for the synthetic angles (needs {MIN_SAMPLES}; "
+                         "do the logs have the vanes, the IMU and GPS velocity?)")
+    coef = solve_models(tot["xx"], tot["xy"], tot["noise"], tot["zx"], tot["zy"])
+    c = coef[1]
+    ss = float(tot["yy"][1] - 2.0 * c @ tot["xy"][1] + c @ tot["xx"][1] @ c)
+    sigma_path = max(float(np.sqrt(max(ss, 0.0) / n)), 1e-6)
+    lines = [f"  synthetic {name:4s} model: " + ", ".join(f"{v:.4g}" for v in coef[k]) for k, name in enumerate(MODELS)]
+    flat = [float(v) for v in coef.ravel()]
     judged = replace(probe, pipelines={**probe.pipelines, "airdata": replace(
-        base, synthetic_angles=True, synthetic_coef=coef, synthetic_threshold=[1e30, 1e30])})
-    devs = [x for x in mapper(deviation_summary, [(log, judged) for log in logs]) if x is not None]
-    if not devs:
-        raise ValueError("calibrate: no synthetic-angle deviations (no vanes in flight?)")
-    d = np.array(devs)
-    t_alpha, t_beta = MARGIN * float(d[:, 0].max()), MARGIN * float(d[:, 1].max())
-    sigma_path = float(np.sqrt(d[:, 2].sum() / max(d[:, 3].sum(), 1.0)))
-    lines.append(f"  synthetic thresholds: alpha {np.degrees(t_alpha):.2f} deg, beta {np.degrees(t_beta):.2f} deg "
-                 f"(1.25 x the largest fault-free deviation); flight-path spread {np.degrees(sigma_path):.2f} deg")
-    values = {"pipelines.airdata.synthetic_coef": coef,
+        base, synthetic_angles=True, synthetic_coef=flat, synthetic_threshold=[1e30, 1e30],
+        synthetic_sigma_path=sigma_path)})
+    devs = [x for x in mapper(deviation_maxima, [(log, judged) for log in logs]) if x is not None]
+    d = np.max(np.array(devs), axis=0) if devs else np.zeros(2)
+    t_alpha, t_beta = max(MARGIN * float(d[0]), 1e-4), max(MARGIN * float(d[1]), 1e-4)
+    lines.append(f"  synthetic thresholds ({n} samples): alpha {np.degrees(t_alpha):.2f} deg, beta "
+                 f"{np.degrees(t_beta):.2f} deg ({MARGIN:g} x the largest fault-free deviation the test could "
+                 f"flag); flight-path spread {np.degrees(sigma_path):.2f} deg")
+    values = {"pipelines.airdata.synthetic_coef": flat,
               "pipelines.airdata.synthetic_threshold": [t_alpha, t_beta],
-              "pipelines.airdata.synthetic_sigma_path": max(sigma_path, 1e-6)}
+              "pipelines.airdata.synthetic_sigma_path": sigma_path}
     return values, lines

@@ -48,6 +48,7 @@ fresh GPS down velocity the AoA test is off (no agreement, no flag).
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -87,16 +88,23 @@ def regressors(fy: np.ndarray | float, fz: np.ndarray | float, p: np.ndarray | f
     return np.stack([lift, path, side], axis=1)
 
 
-def solve_models(normal: np.ndarray, noise: np.ndarray) -> np.ndarray:
-    """Coefficients (3, 4) from pooled normal equations ``normal`` (3, 4, 5) = [X^T X | X^T y]
-    per model, with the regressor noise ``noise`` (3,) (the summed variance of the noise on each
-    model's x column) taken off the diagonal: least squares corrected for errors in variables
-    (the accelerometer noise in f / qbar would otherwise flatten the slopes)."""
+def solve_models(xx: np.ndarray, xy: np.ndarray, noise: np.ndarray, zx: np.ndarray, zy: np.ndarray) -> np.ndarray:
+    """Coefficients (3, 4) [lift, path, side] from pooled sums over fault-free samples: per model
+    X^T X ``xx`` (3, 4, 4) and X^T y ``xy`` (3, 4), the summed variance ``noise`` (3,) of the
+    accelerometer noise on the lift's and the side force's x column, and for the flight path
+    Z^T X ``zx`` (4, 4), Z^T y ``zy`` (4,) with Z the lift rows.
+
+    Lift and side force: least squares corrected for errors in variables (``noise`` off the x
+    column's diagonal; the accelerometer noise in f / qbar would flatten the slopes). Flight path:
+    instrumental variables with the lift rows as instruments, ``(Z^T X)^-1 Z^T y``: a vertical gust
+    is in alpha_path and not in the vane nor in the lift, so plain least squares would flatten
+    its slope by the gusts' share; the lift follows the air-relative alpha as the vane does."""
     out = np.empty((3, N_COEF))
-    for k in range(3):
-        A = normal[k, :, :N_COEF].copy()
-        A[1, 1] -= noise[k]
-        out[k] = np.linalg.lstsq(A, normal[k, :, N_COEF], rcond=None)[0]
+    for k in (0, 2):
+        a = xx[k].copy()
+        a[1, 1] -= noise[k]
+        out[k] = np.linalg.lstsq(a, xy[k], rcond=None)[0]
+    out[1] = np.linalg.lstsq(zx, zy, rcond=None)[0]
     return out
 
 
@@ -108,6 +116,21 @@ def likelihood_margin(d_lift: np.ndarray | float, d_path: np.ndarray | float,
     return (d_path * d_path - (d_path - d_lift) ** 2) / (2.0 * sigma_path * sigma_path)
 
 
+@dataclass
+class SyntheticConfig:
+    """The decision's numbers (``[pipelines.airdata] synthetic_*``; module docstring)."""
+
+    threshold: tuple[float, float] = (0.0175, 0.0175)  # T_alpha, T_beta [rad]
+    sigma_path: float = 0.01  # fault-free spread of d_path [rad]
+    margin: float = 2.0  # log-likelihood ratio of "the vane" over "the configuration"
+    fit_z: float = 3.0  # and |d_path - d_lift| within fit_z sigma_path
+    tau_s: float = 0.5  # low-pass of the lift and side-force residuals [s]
+    tau_path_s: float = 2.0  # low-pass of the flight-path residual [s]
+    baseline_tau_s: float = 120.0  # slow baseline [s]
+    rebase_tau_s: float = 5.0  # the lift baseline while the flight path says "configuration" [s]
+    settle_s: float = 20.0  # no flag this long after a (re)start: the filters settle, lift-off passes [s]
+
+
 class SyntheticAngleMonitor:
     """The three low-passed, baselined residuals and the two vane flags (module docstring).
 
@@ -115,22 +138,20 @@ class SyntheticAngleMonitor:
     of the low-passed regressors: the filter runs on the readings and the rows (``smooth``), and
     ``calibrate`` fits the coefficients on the same smoothed columns, so the engine vibration on
     the accelerometers is out of the regressors too and does not flatten the fitted slopes
-    (errors in variables)."""
+    (errors in variables). While the flight path contradicts the lift (log-likelihood ratio below
+    ``-margin``: flaps, a store, the lift model's offset changed, not the vane) the lift baseline
+    follows within ``rebase_tau_s``; no flag is raised in the first ``settle_s`` after a start."""
 
-    def __init__(self, coef: np.ndarray | None, threshold: tuple[float, float], sigma_path: float,
-                 margin: float, fit_z: float, tau_s: float, tau_path_s: float, baseline_tau_s: float) -> None:
+    def __init__(self, coef: np.ndarray | None, config: SyntheticConfig) -> None:
         self.coef = None if coef is None else np.asarray(coef, float).reshape(3, N_COEF)
-        self.threshold = threshold
-        self.sigma_path = sigma_path
-        self.margin = margin
-        self.fit_z = fit_z
-        self.tau = np.array([tau_s, tau_path_s, tau_s])
-        self.baseline_tau_s = baseline_tau_s
+        self.cfg = config
+        self.tau = np.array([config.tau_s, config.tau_path_s, config.tau_s])
         self.reset()
 
     def reset(self) -> None:
         """Forget the filters (the air-data filter restarted); the baseline starts at 0, the model."""
         self._t = math.nan
+        self._t0 = math.nan
         self._dt = 0.0
         self.y = np.zeros(3)  # smoothed [alpha, alpha, beta] readings (per model's time constant)
         self.rows = np.zeros((3, N_COEF))  # smoothed regressors
@@ -138,6 +159,12 @@ class SyntheticAngleMonitor:
         self.deviation = np.zeros(3)  # d_lift, d_path, d_side
         self.flags = np.zeros(2, dtype=bool)  # aoa, sideslip
         self.llr = 0.0
+        self.gate = False  # the flight path supports "the AoA vane is off by d_lift"
+
+    @property
+    def armed(self) -> bool:
+        """``settle_s`` have passed since the first sample after a (re)start."""
+        return self._t - self._t0 >= self.cfg.settle_s
 
     def smooth(self, t: float, alpha_m: float, beta_m: float, rows: np.ndarray, path_ok: bool) -> bool:
         """Low-pass the readings and the rows (``rows`` (3, 4) from ``regressors``; the flight-path
@@ -150,7 +177,7 @@ class SyntheticAngleMonitor:
         if not (np.all(np.isfinite(y)) and np.all(np.isfinite(rows))):
             return False
         if self._t != self._t:
-            self._t = t
+            self._t = self._t0 = t
             self.y, self.rows = y, rows.copy()
             return True
         dt = t - self._t
@@ -171,16 +198,21 @@ class SyntheticAngleMonitor:
 
     def update(self, t: float, alpha_m: float, beta_m: float, rows: np.ndarray, path_ok: bool) -> np.ndarray:
         """Add the sample at ``t``; returns the flags [aoa, sideslip] (a new array)."""
+        c = self.cfg
         t_prev = self._t
         if not self.smooth(t, alpha_m, beta_m, rows, path_ok) or t_prev != t_prev or self.coef is None:
             return self.flags.copy()
         d = self.y - np.einsum("kj,kj->k", self.rows, self.coef) - self.baseline
         self.deviation = d
-        self.llr = float(likelihood_margin(d[0], d[1], self.sigma_path))
-        fits = abs(d[1] - d[0]) < self.fit_z * self.sigma_path  # the vane hypothesis explains the path
-        self.flags = np.array([path_ok and abs(d[0]) > self.threshold[0] and self.llr > self.margin and fits,
-                               abs(d[2]) > self.threshold[1]])
-        frozen = np.array([self.flags[0], self.flags[0], self.flags[1]])
-        kb = 1.0 - math.exp(-(t - t_prev) / self.baseline_tau_s)
-        self.baseline = np.where(frozen, self.baseline, self.baseline + kb * d)
+        self.llr = float(likelihood_margin(d[0], d[1], c.sigma_path))
+        self.gate = bool(path_ok and self.llr > c.margin and abs(d[1] - d[0]) < c.fit_z * c.sigma_path)
+        armed = self.armed
+        self.flags = np.array([armed and self.gate and abs(d[0]) > c.threshold[0],
+                               armed and abs(d[2]) > c.threshold[1]])
+        dt = t - t_prev
+        kb = 1.0 - math.exp(-dt / c.baseline_tau_s)
+        k_lift = 1.0 - math.exp(-dt / c.rebase_tau_s) if path_ok and self.llr < -c.margin else kb
+        rate = np.array([0.0 if self.flags[0] else k_lift, 0.0 if self.flags[0] else kb,
+                         0.0 if self.flags[1] else kb])
+        self.baseline = self.baseline + rate * d
         return self.flags.copy()

@@ -301,19 +301,21 @@ class AirdataPipeline(Pipeline):
                     s[f"x{j}_{name}"] = float(syn.rows[k, j])
                 s[f"y_{name}"] = float(syn.y[k])
             s["noise_x"] = syn.regressor_noise(self.params.sigma_accel, qbar)
+            s["syn_armed"] = float(syn.armed)
             return
         d = syn.deviation
         s["d_lift"], s["d_path"], s["d_side"], s["llr_path"] = float(d[0]), float(d[1]), float(d[2]), syn.llr
+        s["syn_gate"], s["syn_armed"] = float(syn.gate), float(syn.armed)
         self._force = np.array([False, bool(fl[0]), bool(fl[1])])
 
     def _why_synthetic(self, i: int) -> str:
         """The message part of a flag set by the synthetic angles ("" if not theirs)."""
-        if self._synth is None or i == 0 or not self._synth.flags[i - 1]:
+        syn = self._synth
+        if syn is None or i == 0 or not syn.flags[i - 1]:
             return ""
-        d = self._synth.deviation
-        dev, what = (d[0], "the lift and the flight path") if i == 1 else (d[2], "the side force")
-        return (f"the vane {math.degrees(dev):+.1f} deg from {what}, "
-                f"> {math.degrees(self._synth.threshold[i - 1]):.1f} deg")
+        dev, what = (syn.deviation[0], "the lift and the flight path") if i == 1 else (syn.deviation[2],
+                                                                                       "the side force")
+        return f"the vane {math.degrees(dev):+.1f} deg from {what}, > {math.degrees(syn.cfg.threshold[i - 1]):.1f} deg"
 
     # ---- dashboard (Pipeline.display / state_text)
     def display(self, sig: SignalState) -> list[tuple[str, float | None, str]]:

@@ -10,7 +10,7 @@ import numpy as np
 from ..alarms import AlarmPolicy
 from ..methods.airdata_model import VaneModel
 from ..methods.ats_ukf import AtsConfig, UkfTuning
-from ..methods.synthetic_angles import SyntheticAngleMonitor
+from ..methods.synthetic_angles import SyntheticAngleMonitor, SyntheticConfig
 from ..schema import param
 
 LU = "Lu et al. 2016"
@@ -129,6 +129,11 @@ class AirdataParams:
     synthetic_baseline_tau_s: float = param(120.0, doc="slow baseline of each deviation (what the fitted "
                                             "model misses slowly: fuel burn, density), frozen while flagged",
                                             units="s", lo=1.0)
+    synthetic_rebase_tau_s: float = param(5.0, doc="the lift baseline's time constant while the flight path "
+                                          "says the configuration changed (flaps), not the vane", units="s",
+                                          lo=0.1)
+    synthetic_settle_s: float = param(20.0, doc="no synthetic-angle flag this long after the filter starts "
+                                      "(its low-pass filters settle, the lift-off passes)", units="s", lo=0.0)
     alarm: AlarmPolicy = param(AlarmPolicy(raise_s=0.0, clear_s=2.0),
                                doc="alarm policy (no raise delay: the verdict itself waits until the kind is known)")
 
@@ -172,11 +177,11 @@ class AirdataParams:
         the readings and regressors for calibrate to fit)."""
         if not self.synthetic_angles:
             return None
-        return SyntheticAngleMonitor(np.array(self.synthetic_coef) if self.synthetic_coef else None,
-                                     (self.synthetic_threshold[0], self.synthetic_threshold[1]),
-                                     self.synthetic_sigma_path, self.synthetic_margin, self.synthetic_fit_z,
-                                     self.synthetic_tau_s[0], self.synthetic_tau_s[1],
-                                     self.synthetic_baseline_tau_s)
+        cfg = SyntheticConfig((self.synthetic_threshold[0], self.synthetic_threshold[1]), self.synthetic_sigma_path,
+                              self.synthetic_margin, self.synthetic_fit_z, self.synthetic_tau_s[0],
+                              self.synthetic_tau_s[1], self.synthetic_baseline_tau_s, self.synthetic_rebase_tau_s,
+                              self.synthetic_settle_s)
+        return SyntheticAngleMonitor(np.array(self.synthetic_coef) if self.synthetic_coef else None, cfg)
 
     def vane(self) -> VaneModel | None:
         if self.measurement_model != "vane":
