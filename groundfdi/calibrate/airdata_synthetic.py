@@ -30,6 +30,7 @@ from .driver import record_log
 
 MODELS = ("lift", "path", "side")
 MARGIN = 1.25  # T above the largest fault-free deviation (as fit_thresholds' margin)
+LIFT_Z = 4.0  # T_alpha at least this many RMS of the fault-free lift deviation (few samples pass the gate)
 MIN_SAMPLES = 500  # per model, over all logs (10 s at 50 Hz)
 SUMS = ("xx", "xy", "yy", "n", "noise", "zx", "zy")
 
@@ -62,14 +63,17 @@ def model_sums(log: Path, probe: Any) -> dict[str, np.ndarray] | None:
 
 
 def deviation_maxima(log: Path, probe: Any) -> np.ndarray | None:
-    """[max |d_lift| where the flight path supports a vane fault, max |d_side|] over the armed samples."""
+    """[max |d_lift| where the flight path supports a vane fault, max |d_side|, sum d_lift^2, n]
+    over the armed samples."""
     got = _armed(log, probe, "d_lift")
     if got is None:
         return None
     s, ok = got
     dl, ds, gate = s["d_lift"][ok], s["d_side"][ok], s["syn_gate"][ok] > 0
-    dl, ds = np.abs(dl[gate & np.isfinite(dl)]), np.abs(ds[np.isfinite(ds)])
-    return np.array([dl.max() if dl.size else 0.0, ds.max() if ds.size else 0.0])
+    fin = np.isfinite(dl)
+    dg, ds = np.abs(dl[gate & fin]), np.abs(ds[np.isfinite(ds)])
+    return np.array([dg.max() if dg.size else 0.0, ds.max() if ds.size else 0.0,
+                     float(dl[fin] @ dl[fin]), float(fin.sum())])
 
 
 def fit(logs: list[Path], probe: Any, params: AirdataParams, mapper: Mapper) -> tuple[dict[str, Any], list[str]]:
@@ -93,11 +97,16 @@ def fit(logs: list[Path], probe: Any, params: AirdataParams, mapper: Mapper) -> 
         base, synthetic_angles=True, synthetic_coef=flat, synthetic_threshold=[1e30, 1e30],
         synthetic_sigma_path=sigma_path)})
     devs = [x for x in mapper(deviation_maxima, [(log, judged) for log in logs]) if x is not None]
-    d = np.max(np.array(devs), axis=0) if devs else np.zeros(2)
-    t_alpha, t_beta = max(MARGIN * float(d[0]), 1e-4), max(MARGIN * float(d[1]), 1e-4)
-    lines.append(f"  synthetic thresholds ({n} samples): alpha {np.degrees(t_alpha):.2f} deg, beta "
-                 f"{np.degrees(t_beta):.2f} deg ({MARGIN:g} x the largest fault-free deviation the test could "
-                 f"flag); flight-path spread {np.degrees(sigma_path):.2f} deg")
+    if not devs:
+        raise ValueError("calibrate: no synthetic-angle deviations in flight (no vanes?)")
+    d = np.array(devs)
+    rms_lift = float(np.sqrt(d[:, 2].sum() / max(d[:, 3].sum(), 1.0)))
+    t_alpha = max(MARGIN * float(d[:, 0].max()), LIFT_Z * rms_lift)
+    t_beta = max(MARGIN * float(d[:, 1].max()), 1e-4)
+    lines.append(f"  synthetic thresholds ({n} samples): alpha {np.degrees(t_alpha):.2f} deg ({MARGIN:g} x the "
+                 f"largest fault-free deviation the test could flag, at least {LIFT_Z:g} x its RMS "
+                 f"{np.degrees(rms_lift):.2f} deg), beta {np.degrees(t_beta):.2f} deg ({MARGIN:g} x the largest); "
+                 f"flight-path spread {np.degrees(sigma_path):.2f} deg")
     values = {"pipelines.airdata.synthetic_coef": flat,
               "pipelines.airdata.synthetic_threshold": [t_alpha, t_beta],
               "pipelines.airdata.synthetic_sigma_path": sigma_path}

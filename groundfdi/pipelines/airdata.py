@@ -271,8 +271,8 @@ class AirdataPipeline(Pipeline):
             if d and tr.classified:
                 est = tr.characterise()[0]
                 part, short = _fmt(i, est)
-                why = (f"C={C[i]:.3g} > T={self._T[i]:.3g}" if C[i] > self._T[i] else self._why_synthetic(i) or
-                       f"held: the estimate significant, C={C[i]:.3g} <= T={self._T[i]:.3g}")  # hold_z
+                why = self._why_synthetic(i) or (f"C={C[i]:.3g} > T={self._T[i]:.3g}" if C[i] > self._T[i] else
+                                                 f"held: the estimate significant, C={C[i]:.3g} <= T={self._T[i]:.3g}")
                 msg = f"{SENSORS[i]} sensor fault, {part} ({why}" + (", oscillation" if ofc else "") + ")"
                 out.append(Verdict(FAULTS[i], SENSORS[i], True, "critical", msg, short, est,
                                    {"C": C[i], "T": self._T[i], "ofc": ofc, "mode": mode}))
