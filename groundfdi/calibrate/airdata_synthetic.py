@@ -10,7 +10,8 @@ the same however the logs are mapped.
    flight-path model's residual.
 2. Replay with the fitted coefficients and no thresholds: the deviations as the pipeline forms
    them. ``T_alpha = margin max |d_lift|`` over the armed samples in which the flight path
-   supports an AoA-vane fault (the only samples in which the AoA test can flag),
+   supports an AoA-vane fault (the only samples in which the AoA test can flag), at least
+   ``LIFT_Z`` RMS of d_lift over all armed samples,
    ``T_beta = margin max |d_side|`` over all armed samples (the largest fault-free deviation the
    test could have flagged, as ``fit_thresholds`` bounds T from below).
 """
