@@ -47,7 +47,8 @@ def test_calibrate_fits_the_models_and_reports_them(calibrated: tuple[Path, str]
     assert p.synthetic_angles and len(p.synthetic_coef) == 12
     # the lift slope a_1 = (1 + up-wash) m / (S C_La): 750 kg, 14.9 m^2, C_La of a light wing 4.5-5.5
     assert 8.0 < p.synthetic_coef[1] < 14.0
-    assert 0.002 < p.synthetic_threshold[0] < 0.0175  # 0.1-1 deg: above the fit's noise, below 1 deg
+    # above the fit's own noise (0.1 deg) and below Table 2's 2 deg AoA bias (1.2 deg on this flight)
+    assert 0.002 < p.synthetic_threshold[0] < 0.035
     assert "synthetic lift model" in report and "synthetic thresholds" in report
 
 

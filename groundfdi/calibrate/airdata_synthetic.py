@@ -11,7 +11,8 @@ the same however the logs are mapped.
 2. Replay with the fitted coefficients and no thresholds: the deviations as the pipeline forms
    them. ``T_alpha = margin max |d_lift|`` over the armed samples in which the flight path
    supports an AoA-vane fault (the only samples in which the AoA test can flag), at least
-   ``LIFT_Z`` RMS of d_lift over all armed samples,
+   ``LIFT_Z`` RMS of d_lift over the armed samples in which the flight path does not contradict
+   the lift (the lift model's own spread, without the flaps' deviations),
    ``T_beta = margin max |d_side|`` over all armed samples (the largest fault-free deviation the
    test could have flagged, as ``fit_thresholds`` bounds T from below).
 """
@@ -65,13 +66,14 @@ def model_sums(log: Path, probe: Any) -> dict[str, np.ndarray] | None:
 
 def deviation_maxima(log: Path, probe: Any) -> np.ndarray | None:
     """[max |d_lift| where the flight path supports a vane fault, max |d_side|, sum d_lift^2, n]
-    over the armed samples."""
+    over the armed samples (the sums where the flight path does not say the configuration changed)."""
     got = _armed(log, probe, "d_lift")
     if got is None:
         return None
     s, ok = got
     dl, ds, gate = s["d_lift"][ok], s["d_side"][ok], s["syn_gate"][ok] > 0
-    fin = np.isfinite(dl)
+    # the lift's own spread: not where the flight path says the configuration changed (flaps)
+    fin = np.isfinite(dl) & (s["llr_path"][ok] >= -probe.pipelines["airdata"].synthetic_margin)
     dg, ds = np.abs(dl[gate & fin]), np.abs(ds[np.isfinite(ds)])
     return np.array([dg.max() if dg.size else 0.0, ds.max() if ds.size else 0.0,
                      float(dl[fin] @ dl[fin]), float(fin.sum())])
