@@ -2,11 +2,17 @@
 
     python benchmarks/lightplane_eval.py [--out out/lightplane] [--fault-free-hours 10]
         [--cal-flights 8] [--airframes trainer440,...] [--kinds "step +2,..."] [--procs 2]
+        [--seed-base 1000]
+
+``--seed-base 5000`` flies the *tuning* set (fault-free seeds 5000+, fault seeds 5100+) with the same
+calibration: tune there, judge once on the held-out default (1000+ / 1100+). Only the held-out run
+writes docs/lightplane-eval.md; every run writes its scores to WORK/scores_BASE.json.
 
 1. simulate (seeded, cached under --out keyed by the simulator's source) per airframe
    --cal-flights fault-free calibration flights of 15 min (seeds 100 + 10 i + k) and the
-   held-out flights: --fault-free-hours of fault-free flights over the airframes (seeds 1000+)
-   and every fault kind of benchmarks/lightplane_score.py on every airframe (seeds 1100+);
+   held-out flights: --fault-free-hours of fault-free flights over the airframes (seeds
+   --seed-base+, 1000+ by default) and every fault kind of benchmarks/lightplane_score.py on every
+   airframe (seeds --seed-base + 100 +);
    groundfdi.sim.lightplane, written as .tlog with truth files;
 2. `groundfdi calibrate --pipeline airspeed` per airframe on its calibration logs, starting from
    the user-style profile benchmarks/lightplane/profiles/NAME.toml;
@@ -41,6 +47,26 @@ PROFILES = ROOT / "benchmarks" / "lightplane" / "profiles"
 DOC = ROOT / "docs" / "lightplane-eval.md"
 FLIGHT_S = 900.0
 CAL_SEED0, FREE_SEED0, FAULT_SEED0 = 100, 1000, 1100
+#: the tuning set's --seed-base (fault-free 5000+, faults 5100+): never the held-out seeds
+TUNING_SEED_BASE = 5000
+
+
+def work_dir(out: str | Path) -> Path:
+    """The cache of this simulator's logs and calibrated profiles."""
+    return Path(out) / sim_key()
+
+
+def fault_seed(kind: str, airframe_index: int, seed_base: int = FREE_SEED0) -> int:
+    """The seed of a fault flight (kind, airframe) in the set starting at ``seed_base``."""
+    return seed_base + (FAULT_SEED0 - FREE_SEED0) + 4 * list(CATALOGUE).index(kind) + airframe_index
+
+
+def log_path(logs_dir: Path, airframe: str, seed: int, kind: str) -> Path:
+    """Where the held-out (or tuning) flight of ``airframe``, ``seed``, ``kind`` ("" fault-free) is cached."""
+    if not kind:
+        return logs_dir / f"free_{airframe}_{seed}.tlog"
+    slug = kind.split(" (")[0].replace(" ", "_").replace("/", "").replace("%", "pc")
+    return logs_dir / f"fault_{airframe}_{slug}_{seed}.tlog"
 
 
 def sim_key() -> str:
@@ -63,15 +89,20 @@ def make_log(job: tuple[str, str, int, str]) -> tuple[str, float | None]:
     return path, rec.crash_t
 
 
-def calibrate(job: tuple[str, list[str], str]) -> tuple[str, str]:
-    """`groundfdi calibrate --pipeline airspeed` (the CLI, as a user runs it); returns (profile, report)."""
-    airframe, logs, out = job
+def calibrate(job: tuple[str, list[str], str, bool]) -> tuple[str, str]:
+    """`groundfdi calibrate --pipeline airspeed` (the CLI, as a user runs it); returns (profile, report).
+    With ``reuse`` an existing calibrated profile and its report (NAME.report.txt) are taken as they are."""
+    airframe, logs, out, reuse = job
+    rep = Path(out).with_suffix(".report.txt")
+    if reuse and Path(out).is_file() and rep.is_file():
+        return out, rep.read_text()
     cmd = [sys.executable, "-m", "groundfdi.cli", "calibrate", *logs, "--pipeline", "airspeed",
            "--profile", str(PROFILES / f"{airframe}.toml"), "--out", out]
     r = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT,
                        env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin", "COLUMNS": "200"})
     if r.returncode != 0:
         raise SystemExit(f"calibrate {airframe} failed: {r.stderr.strip() or r.stdout.strip()}")
+    rep.write_text(r.stdout)
     return out, r.stdout
 
 
@@ -164,6 +195,11 @@ def main() -> None:
     ap.add_argument("--kinds", default=",".join(CATALOGUE), help="comma-separated catalogue names")
     ap.add_argument("--procs", type=int, default=2, choices=(1, 2))
     ap.add_argument("--no-doc", action="store_true", help="print only, do not write docs/lightplane-eval.md")
+    ap.add_argument("--reuse-calibration", action="store_true",
+                    help="take the calibrated profiles already in the work directory (while iterating)")
+    ap.add_argument("--seed-base", type=int, default=FREE_SEED0,
+                    help=f"first fault-free seed (fault flights from +100): {FREE_SEED0} held out, "
+                    f"{TUNING_SEED_BASE} the tuning set (never writes the doc)")
     a = ap.parse_args()
     t0 = time.perf_counter()
     airframes = [x for x in a.airframes.split(",") if x]
@@ -171,7 +207,7 @@ def main() -> None:
     bad = [x for x in airframes if x not in AIRFRAMES] + [x for x in kinds if x not in CATALOGUE]
     if bad:
         raise SystemExit(f"unknown airframe or fault kind: {', '.join(bad)}")
-    work = Path(a.out) / sim_key()
+    work = work_dir(a.out)
     logs_dir = work / "logs"
     jobs: list[tuple[str, str, int, str]] = []
     cal: dict[str, list[str]] = {}
@@ -184,20 +220,19 @@ def main() -> None:
     held: list[tuple[str, str, int, str]] = []
     n_free = round(a.fault_free_hours * 3600 / FLIGHT_S)
     for j in range(n_free):
-        af, seed = airframes[j % len(airframes)], FREE_SEED0 + j
-        held.append((str(logs_dir / f"free_{af}_{seed}.tlog"), af, seed, ""))
-    for j, kind in enumerate(CATALOGUE):
+        af, seed = airframes[j % len(airframes)], a.seed_base + j
+        held.append((str(log_path(logs_dir, af, seed, "")), af, seed, ""))
+    for kind in CATALOGUE:
         if kind not in kinds:
             continue
         for i, af in enumerate(airframes):
-            seed = FAULT_SEED0 + 4 * j + i
-            slug = kind.split(" (")[0].replace(" ", "_").replace("/", "").replace("%", "pc")
-            held.append((str(logs_dir / f"fault_{af}_{slug}_{seed}.tlog"), af, seed, kind))
+            seed = fault_seed(kind, i, a.seed_base)
+            held.append((str(log_path(logs_dir, af, seed, kind)), af, seed, kind))
     with Pool(a.procs) as pool:
         made = dict(pool.map(make_log, jobs + held, chunksize=1))
         print(f"{len(jobs)} calibration and {len(held)} held-out logs in {logs_dir} "
               f"({time.perf_counter() - t0:.0f} s)", flush=True)
-        cal_jobs = [(af, cal[af], str(work / f"{af}.calibrated.toml")) for af in airframes]
+        cal_jobs = [(af, cal[af], str(work / f"{af}.calibrated.toml"), a.reuse_calibration) for af in airframes]
         reports = dict(zip(airframes, pool.map(calibrate, cal_jobs, chunksize=1), strict=True))
         print(f"calibrated ({time.perf_counter() - t0:.0f} s)", flush=True)
         rjobs = [(p, reports[af][0], af, seed, kind, made[p]) for p, af, seed, kind in held]
@@ -206,11 +241,13 @@ def main() -> None:
     rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
                          cwd=ROOT).stdout.strip()
     body = tables(scores, airframes, kinds)
+    what = "held-out" if a.seed_base == FREE_SEED0 else "tuning"
+    (work / f"scores_{a.seed_base}.json").write_text(json.dumps([vars(s) for s in scores], indent=1))
     cmd = "python benchmarks/lightplane_eval.py " + " ".join(sys.argv[1:])
     head = [f"Command: `{cmd.strip()}`; pipeline at commit `{rev}`; simulator `{work.name}`; "
             f"{len(jobs)} calibration flights ({a.cal_flights} x 15 min per airframe, seeds "
-            f"{CAL_SEED0}+), {n_free} fault-free held-out flights (seeds {FREE_SEED0}+), "
-            f"{len(held) - n_free} fault flights (seeds {FAULT_SEED0}+); wall time "
+            f"{CAL_SEED0}+), {n_free} fault-free {what} flights (seeds {a.seed_base}+), "
+            f"{len(held) - n_free} fault flights (seeds {a.seed_base + FAULT_SEED0 - FREE_SEED0}+); wall time "
             f"{time.perf_counter() - t0:.0f} s with {a.procs} processes.", ""]
     if crashed:
         head += ["Logs that end early (the aircraft hit the ground): " + "; ".join(crashed), ""]
@@ -218,7 +255,7 @@ def main() -> None:
     print(text)
     for af in airframes:
         print(f"\n--- calibration {af}\n{reports[af][1]}")
-    if not a.no_doc:
+    if not a.no_doc and a.seed_base == FREE_SEED0:
         write_doc(text, {af: reports[af][1] for af in airframes})
 
 
