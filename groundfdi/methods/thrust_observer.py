@@ -35,6 +35,12 @@ model's own damping (``damping``), with no open-loop drift of the model. The
 parameters are projected onto |Th| <= theta_max, the bound the stability proof
 (Appendix B) assumes.
 
+``alpha_input`` (not in the paper): (28)'s angle-of-attack term with a *calibrated* Th_uua,
+not adapted, evaluated at the measured airspeed, F_1(v_pitot) Th_uua alpha: an input to the
+observer like the gravity term, so it adds nothing to the gain bound (63) (the adapted form's
+F_2(u_hat) Th_uua does). A light aircraft's C_x = C_L sin(alpha) - C_D cos(alpha) goes from
+-0.04 in cruise to +0.2 in a slow climb at 15 deg (docs/airspeed.md): one Th_uu cannot hold both.
+
 Gain bound (63): with gamma_1 = rho S u_max / m the Lipschitz constant of F_1 (51),
 
     L >= max(T_nu n, 0)/m + gamma_1 max|Th_uu| + gamma_2 max|Th_uua|,   n in [0, n_max].
@@ -150,6 +156,7 @@ class ThrustObserver:
         self.theta_uua = theta_uua
         self.frozen = False
         self.open_loop_when_frozen = True
+        self.alpha_input = False  # (28)'s alpha term calibrated, at the pitot airspeed (module doc)
         self.innovation = 0.0
 
     def initialise(self, u: float) -> None:
@@ -191,7 +198,12 @@ class ThrustObserver:
         if not self.two_parameter:
             alpha = 0.0
         t1, t2 = self.theta_uu, self.theta_uua
-        args = (v_pitot, self.model.polynomial(n, rho), G0 * math.sin(pitch), alpha, closed, adapt)
+        poly = self.model.polynomial(n, rho)
+        gravity = G0 * math.sin(pitch)
+        if self.alpha_input:  # F_1(v_pitot) Th_uua alpha as an input (module doc); Th_uua not adapted
+            gravity -= poly[2] * v_pitot * v_pitot * t2 * alpha
+            alpha = 0.0
+        args = (v_pitot, poly, gravity, alpha, closed, adapt)
         k1 = self._rates(u0, t1, t2, *args)
         h = 0.5 * dt
         k2 = self._rates(u0 + h * k1[0], t1 + h * k1[1], t2 + h * k1[2], *args)

@@ -17,7 +17,7 @@ import importlib.resources
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 from ..schema import ProfileError, load_table, param
 from ..telemetry.mapping import ServoMap, TelemetryMap
@@ -68,6 +68,10 @@ class AirframeParams:
     wing_area: float = param(0.0, doc="reference wing area S", units="m^2", lo=0.0)
     wingspan: float = param(0.0, doc="wing span", units="m", lo=0.0)
     prop_diameter: float = param(0.0, doc="propeller diameter D", units="m", lo=0.0)
+    propeller: Literal["fixed_pitch", "constant_speed"] = param(
+        "fixed_pitch", doc="fixed_pitch, or constant_speed (a governor holds the shaft speed while the blade "
+        "angle carries the power: thrust is then no function of shaft speed and airspeed, and the airspeed "
+        "pipeline does not diagnose propulsion; `groundfdi calibrate` checks it against the logs)")
     stall_speed: float = param(0.0, doc="stall speed (envelope lower edge)", units="m/s", lo=0.0)
     cruise_speed: float = param(0.0, doc="nominal cruise airspeed", units="m/s", lo=0.0)
     max_speed: float = param(0.0, doc="never-exceed airspeed (envelope upper edge)", units="m/s", lo=0.0)

@@ -187,10 +187,16 @@ class Decisions(NamedTuple):
 
 
 def decide(p: AirspeedParams, g: Triple, gam: Triple, lv: LevelState, guards: tuple[bool, bool], armed: bool,
-           armed_r1: bool) -> Decisions:
+           armed_r1: bool, thrust: bool = True) -> Decisions:
+    """``thrust`` False: the thrust-model residuals (R2, R3 = R2 - R1, R5, the Theta_uu guard) carry no
+    evidence (a constant-speed propeller: thrust is no function of shaft speed and airspeed) and
+    decide nothing, freeze nothing."""
     g1, g2, g3 = g
     z1, z2, z3, z5 = lv.z
     scale_dev, theta_dev = guards
+    if not thrust:
+        g2 = g3 = z2 = z3 = z5 = 0.0
+        theta_dev = False
     # R2's decision includes R5's: both compare the pitot with the thrust model (R5 through the measured
     # specific force, which gusts hardly reach)
     d = (armed_r1 and (g1 > gam[0] or z1 > 1.0 or scale_dev),
@@ -209,4 +215,4 @@ def decide(p: AirspeedParams, g: Triple, gam: Triple, lv: LevelState, guards: tu
     low = (not (scale_dev or theta_dev) and g1 < uf * gam[0] and g2 < uf * gam[1] and g3 < uf * gam[2]
            and max(z1, z2, z3, z5) < uf)
     return Decisions(d, joint, (armed_r1 and z1 > 1.0, armed and (z2 > 1.0 or z5 > 1.0)),
-                     armed_r1 and (g1 > gam[0] or z1 > 1.0), z5 > 1.0, half, low, guards)
+                     armed_r1 and (g1 > gam[0] or z1 > 1.0), z5 > 1.0, half, low, (scale_dev, theta_dev))

@@ -51,6 +51,7 @@ class Signatures(NamedTuple):
     share: float  # R2's share of a pitot bias
     damping: float  # lambda [1/s]: R5's response per m/s of pitot bias
     r1_armed: bool  # R1 is a residual (the wind is known)
+    thrust: bool = True  # the thrust-model residuals R2, R5 carry evidence (False: constant-speed propeller)
 
 
 class Isolation(NamedTuple):
@@ -65,7 +66,8 @@ def hypotheses(p: AirspeedParams, lv: LevelState, sg: Signatures, gps_state: int
     f = p.isolation_sigma_fraction
     h = lv.h
     y = (lv.level[0], lv.level[1], lv.level[3])
-    sigma = (f * h[0] if sg.r1_armed else math.inf, f * h[1], f * h[3] if lv.imu else math.inf)
+    sigma = (f * h[0] if sg.r1_armed else math.inf, f * h[1] if sg.thrust else math.inf,
+             f * h[3] if lv.imu and sg.thrust else math.inf)
     share = max(sg.share, 1e-6)
     r5_per_r2 = sg.damping / share
     # a pitot fault present while the observer adapted (from take-off, or slow) is partly learnt into
@@ -76,6 +78,8 @@ def hypotheses(p: AirspeedParams, lv: LevelState, sg: Signatures, gps_state: int
             "propulsion": fit_signature(y, sigma, (0.0, 1.0, r5_per_r2)),
             "gps": fit_signature(y, sigma, (1.0, 0.0, 0.0))}
     excluded = ("gps",) if gps_state > 0 else (("airspeed_sensor", "propulsion") if gps_state < 0 else ())
+    if not sg.thrust:  # no thrust model to be off: propulsion is not diagnosable
+        excluded += ("propulsion",)
     for k in excluded:
         fits[k] = Fit(fits[k].size, math.inf)
     return fits
@@ -99,19 +103,21 @@ def isolate(p: AirspeedParams, dec: Decisions, g: Triple, gam: Triple, lv: Level
     level = lv.level
     quiet1 = g[0] < ff * gam[0] and z1 < lf
     # R2 quiet for a GPS diagnosis: below its freeze level and nearer 0 than the share of R1's level a
-    # pitot fault would give it
-    quiet2 = (g[1] < ff * gam[1] and z2 < lf and abs(level[1]) < GPS_QUIET_R2_FRACTION * sg.share * abs(level[0])
-              and z5 < lf)
+    # pitot fault would give it (without a thrust model, R2 says nothing: never quiet, never loud)
+    quiet2 = sg.thrust and (g[1] < ff * gam[1] and z2 < lf
+                            and abs(level[1]) < GPS_QUIET_R2_FRACTION * sg.share * abs(level[0]) and z5 < lf)
     if gps_state == 0:  # no position check: Table II through R2 (and R5)
         gps_on, pitot_by_gps = d[0] and (d[2] or dec.level_only[0]) and quiet2, False
     else:  # R1 fired: the GPS check says whether it is the GPS or (GPS consistent) the pitot
         gps_on = d[0] and gps_state < 0
         # (R1's own tests, not the scale guard alone: a scale estimate that wandered in rough air
         # with GPS consistent is not enough to call the pitot)
-        pitot_by_gps = dec.r1_tested and gps_state > 0 and quiet2
+        pitot_by_gps = dec.r1_tested and gps_state > 0 and (quiet2 or not sg.thrust)
     propulsion_on = d[1] and (d[2] or dec.level_only[1]) and quiet1
+    # without the thrust model R1 alone is the detection (pitot or GPS until the GPS check separates them)
+    unisolated = pitot_rule or gps_on or propulsion_on or pitot_by_gps or (not sg.thrust and dec.r1_tested)
     signatures = (("gps", gps_on), ("propulsion", propulsion_on), ("airspeed_sensor", pitot_by_gps),
-                  (INCONSISTENT, pitot_rule or gps_on or propulsion_on or pitot_by_gps))
+                  (INCONSISTENT, unisolated))
     if not (since or any(on for _, on in signatures)):
         return Isolation(None, {}, fits, near)
     out = dict(since)

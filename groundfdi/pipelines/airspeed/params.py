@@ -55,7 +55,11 @@ class AirspeedParams:
     theta_uu0: float = param(0.0, doc="calibrated Theta_uu (29) the observer starts from", lo=-1.0, hi=1.0)
     theta_uua0: float = param(0.0, doc="calibrated Theta_uua (28), two-parameter form only", lo=-10.0, hi=10.0)
     theta_max: float = param(0.08, doc="projection bound |Theta| <= theta_max (Appendix B)", lo=1e-4)
-    two_parameter: bool = param(False, doc="use F_Ax of (28) with the aoa signal when it is present")
+    two_parameter: bool = param(False, doc="use F_Ax of (28) with the angle of attack: the aoa signal when it is "
+                                "fresh, else the pitch minus the flight-path angle from the GPS vertical speed")
+    theta_uua_adapt: bool = param(True, doc="two-parameter form: adapt Theta_uua (33) (the paper); false: "
+                                  "Theta_uua is the calibrated theta_uua0 and its term F_1 Theta_uua alpha is "
+                                  "evaluated at the pitot airspeed, an input outside the gain bound (63)")
     freeze_open_loop: bool = param(False, doc="frozen thrust observer runs open loop (paper, Sec. VIII); "
                                    "false: only its parameters freeze and the gain term stays, so R2 keeps "
                                    "lambda/(L + lambda) of a pitot bias without the open-loop model drift")

@@ -25,9 +25,11 @@ FAULTS = (("airspeed_sensor", "airspeed"), ("gps", "gps"), ("propulsion", "propu
 SERIES = ("r1", "r2", "r3", "glrt_r1", "glrt_r2", "glrt_r3", "gamma_r1", "gamma_r2", "gamma_r3", "a_hat", "v_w",
           "psi_w", "u_hat", "theta_uu", "adapting", "turbulence", "armed", "r4_r1", "r4_r2", "level_r1", "level_r2",
           "level_r3", "h_r1", "h_r2", "h_r3", "armed_r1", "level_start", "r5", "level_r5", "h_r5", "gps_incons",
-          "chi2_pitot", "chi2_propulsion", "chi2_gps")
+          "chi2_pitot", "chi2_propulsion", "chi2_gps", "alpha", "cx_imu")
 #: the two-parameter form's largest angle of attack for the gain bound (63) [rad]
 ALPHA_MAX = 0.3
+#: what the operator is told where the thrust-model residuals are off
+NO_PROPULSION = "propulsion not diagnosable: constant-speed propeller"
 
 
 @register
@@ -48,7 +50,7 @@ class AirspeedPipeline(Pipeline):
                   "level_r2": "h_r2", "level_r3": "h_r3", "level_r5": "h_r5", "gps_incons": "gps_check_threshold"}
     series_units = {**dict.fromkeys(("r1", "r2", "r3", "level_r1", "level_r2", "level_r3", "h_r1", "h_r2", "h_r3",
                                      "v_w", "u_hat", "gps_incons"), "m/s"),
-                    "r5": "m/s²", "level_r5": "m/s²", "h_r5": "m/s²", "psi_w": "rad"}
+                    "r5": "m/s²", "level_r5": "m/s²", "h_r5": "m/s²", "psi_w": "rad", "alpha": "rad"}
 
     @staticmethod
     def check_profile(params: AirspeedParams, profile: Any) -> None:
@@ -57,7 +59,7 @@ class AirspeedPipeline(Pipeline):
         missing = [k for k in ("mass", "wing_area", "prop_diameter", "max_speed") if getattr(af, k) <= 0]
         if missing:
             raise ValueError(f"the airspeed pipeline needs [airframe] {', '.join(missing)} > 0")
-        two = params.two_parameter
+        two = params.two_parameter and params.theta_uua_adapt  # a calibrated alpha term is an input: no bound
         bound = gain_lower_bound(thrust_model(profile, params), rho_max=params.rho_max, u_max=af.max_speed,
                                  n_max=params.engine_speed_max, theta_uu_max=params.theta_max,
                                  theta_uua_max=params.theta_max if two else 0.0, alpha_max=ALPHA_MAX if two else 0.0)
@@ -75,6 +77,10 @@ class AirspeedPipeline(Pipeline):
         self.gps = GpsCheck(p)
         self.halt = AdaptationHalt(p, self.residuals.ekf, self.residuals.observer)
         self.reset_normal = ResetToNormal(p)
+        #: the thrust law T(n, V) of (3) holds: R2, R3, R5 carry evidence. A governed constant-speed
+        #: propeller holds n while the blade angle carries the power, so thrust is no function of n and V
+        #: and those residuals wander with power (docs/airspeed.md, "Constant-speed propellers")
+        self.thrust_model = profile.airframe.propeller != "constant_speed"
         self.diagnosis: str | None = None  # "airspeed_sensor" | "gps" | "propulsion" | INCONSISTENT
         self._iso: Isolation | None = None  # the hypotheses at the diagnosis
         self._diag_since = 0.0
@@ -126,9 +132,10 @@ class AirspeedPipeline(Pipeline):
         gps_state, gps_incons = self.gps.update(t, sig, inp.vg, inp.course)
         lv = self.level.update(t, dt, (res.r1, res.r2, res.r3, res.r5), armed, armed_r1, res.turbulence)
         guards = self.guard.update(float(gen.ekf.x[2]), gen.observer.theta_uu, armed, armed_r1)
-        dec = decide(p, g, self.glrt.gamma, lv, guards, armed, armed_r1)
+        dec = decide(p, g, self.glrt.gamma, lv, guards, armed, armed_r1, self.thrust_model)
         self.update_diagnosis(t, inp, res, dec, g, lv, gps_state, armed_r1)
         self._publish(res, g, lv, armed, armed_r1, gps_incons)
+        self.series["alpha"] = inp.alpha
         return self._verdicts(t)
 
     def update_diagnosis(self, t: float, inp: Inputs, res: Residuals, dec: Decisions, g: Triple, lv: LevelState,
@@ -139,8 +146,8 @@ class AirspeedPipeline(Pipeline):
         s = self.series
         if self.diagnosis is None or self.diagnosis == INCONSISTENT:
             share, lam = self.residuals.pitot_share(inp)
-            iso = isolate(self.params, dec, g, self.glrt.gamma, lv, Signatures(share, lam, armed_r1), gps_state,
-                          self._signatures, t)
+            iso = isolate(self.params, dec, g, self.glrt.gamma, lv, Signatures(share, lam, armed_r1, self.thrust_model),
+                          gps_state, self._signatures, t)
             self._signatures = iso.since
             s["chi2_pitot"], s["chi2_propulsion"], s["chi2_gps"] = (iso.fits[k].chi2 for k in HYPOTHESES)
             diag = iso.diagnosis
@@ -200,6 +207,7 @@ class AirspeedPipeline(Pipeline):
         s["level_r1"], s["level_r2"], s["level_r3"], s["level_r5"] = lv.level
         s["h_r1"], s["h_r2"], s["h_r3"], s["h_r5"] = lv.h
         s["r5"] = res.r5
+        s["cx_imu"] = res.cx_imu
         if gps_incons is not None:
             s["gps_incons"] = gps_incons
 
@@ -209,6 +217,7 @@ class AirspeedPipeline(Pipeline):
             return [Verdict(f, sn, False) for f, sn in FAULTS]
         out = []
         fired = "+".join(self._fired)
+        note = "" if self.thrust_model else f" ({NO_PROPULSION})"
         recent = self.residuals.recent
         for fault, sensor in FAULTS:
             if diag != fault:
@@ -232,7 +241,8 @@ class AirspeedPipeline(Pipeline):
             else:
                 names = {"airspeed_sensor": "pitot", "propulsion": "propulsion", "gps": "GPS"}
                 cand = [names[k] for k in (self._iso.candidates if self._iso else ()) if k in names]
-                which = " or ".join(cand) if len(cand) > 1 else "pitot or propulsion"
+                which = " or ".join(cand) if len(cand) > 1 else ("pitot or propulsion" if self.thrust_model
+                                                                  else "pitot or GPS")
                 msg = f"airspeed inconsistent: {which}, not yet isolated ({fired} decide H1)"
                 est = {"candidates": list(self._iso.candidates) if self._iso else [], "residuals": list(self._fired)}
                 short = f"AIRSPEED ? {fired}"
@@ -243,7 +253,7 @@ class AirspeedPipeline(Pipeline):
             if self._iso is not None:
                 ev["chi2"] = {k: round(f.chi2, 2) for k, f in self._iso.fits.items() if math.isfinite(f.chi2)}
             severity = "warning" if fault == INCONSISTENT else "critical"
-            out.append(Verdict(fault, sensor, True, severity, msg, short, est, ev))
+            out.append(Verdict(fault, sensor, True, severity, msg + note, short, est, ev))
         return out
 
     # ---- dashboard (Pipeline.display / state_text)
@@ -262,4 +272,5 @@ class AirspeedPipeline(Pipeline):
         a = self.series.get("adapting", math.nan)
         if not math.isfinite(a):
             return ""
-        return "adapting" if a >= 0.5 else "FROZEN (adaptation halted)"
+        state = "adapting" if a >= 0.5 else "FROZEN (adaptation halted)"
+        return state if self.thrust_model else f"{state}; {NO_PROPULSION}"

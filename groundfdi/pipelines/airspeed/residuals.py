@@ -54,6 +54,7 @@ class Residuals(NamedTuple):
     r5: float  # IMU body-x specific force vs thrust model, about its running mean (nan: no fresh ax)
     block: np.ndarray | None  # block means of R1, R2, R3 when a block completed at this sample
     turbulence: float  # turbulence index s [m/s^2]
+    cx_imu: float = math.nan  # C_x of (28) as the IMU sees it: (ax - F_T/m) / F_1 at the pitot airspeed
 
 
 def stale_reason(p: AirspeedParams, t: float, sig: SignalState) -> str:
@@ -95,6 +96,7 @@ class ResidualGenerator:
                                        theta_uua=p.theta_uua0, theta_max=p.theta_max,
                                        two_parameter=p.two_parameter)
         self.observer.open_loop_when_frozen = p.freeze_open_loop
+        self.observer.alpha_input = p.two_parameter and not p.theta_uua_adapt
         self.turbulence = RunningRMS(p.weather_tau_s, p.weather_mean_tau_s)
         self._t_az = -math.inf
         self._wind_ls = WindTriangleLS()
@@ -116,9 +118,19 @@ class ResidualGenerator:
     def inputs(self, t: float, sig: SignalState) -> Inputs:
         val = sig.value
         rho = air_density(t, val, sig.time)
-        return Inputs(self.tas(val["airspeed"], rho), val["groundspeed"], val["course"],
-                      val["engine_speed"], val["pitch"], rho,
-                      val.get("aoa", 0.0) if self.p.two_parameter else 0.0)
+        v = self.tas(val["airspeed"], rho)
+        return Inputs(v, val["groundspeed"], val["course"], val["engine_speed"], val["pitch"], rho,
+                      self.alpha(t, sig, v) if self.p.two_parameter else 0.0)
+
+    def alpha(self, t: float, sig: SignalState, v: float) -> float:
+        """Angle of attack for (28): the vane's when fresh, else the pitch minus the flight-path angle
+        (``alpha_from_path``; the GPS vertical speed), else 0 (the one-parameter model)."""
+        val, tr = sig.value, sig.time
+        if "aoa" in val and t - tr["aoa"] <= self.p.attitude_max_age_s:
+            return val["aoa"]
+        if "vd" in val and t - tr["vd"] <= self.p.gps_max_age_s:
+            return alpha_from_path(val["pitch"], val.get("roll", 0.0), val["vd"], v)
+        return 0.0
 
     def landed(self) -> None:
         """On the ground or on the launch: nothing to diagnose."""
@@ -182,17 +194,21 @@ class ResidualGenerator:
         raw[1, self._raw_pos] = r2
         self._raw_pos = (self._raw_pos + 1) % raw.shape[1]
         self._raw_n = self._raw_n + 1 if frozen else 0
-        r5 = math.nan
+        r5 = cx_imu = math.nan
         if p.imu_residual and "ax" in val and t - tr["ax"] <= p.imu_max_age_s:
             # with the calibrated drag parameters, not the adapting ones: those follow the pitot (gusts,
             # and a fault until the freeze); the airframe's own offset is in the running mean below
-            r5 = val["ax"] - self.observer.model.specific_force(inp.v_pitot, inp.n, inp.rho,
-                                                                p.theta_uu0 + p.theta_uua0 * inp.alpha)
+            u = inp.v_pitot
+            poly = self.observer.model.polynomial(inp.n, inp.rho)
+            r5 = val["ax"] - self.observer.model.force(poly, u, p.theta_uu0 + p.theta_uua0 * inp.alpha)
+            f1 = poly[2] * u * u
+            if f1 > 0.0:  # what calibrate fits theta_uu0, theta_uua0 to (two-parameter form)
+                cx_imu = (val["ax"] - poly[0] - poly[1] * u) / f1
             if not frozen and dt > 0.0:
                 self._r5_age += dt
                 self._r5_offset += (r5 - self._r5_offset) * dt / min(self._r5_age, p.imu_offset_tau_s)
             r5 -= self._r5_offset
-        return Residuals(r1, r2, r3, r5, block, self.turbulence.value)
+        return Residuals(r1, r2, r3, r5, block, self.turbulence.value, cx_imu)
 
     # ------------------------------------------------------------------ restarts and estimates
     def restart_blocks(self) -> None:
@@ -223,6 +239,15 @@ class ResidualGenerator:
         if n == raw.size:
             return median(raw)  # the median does not depend on the order
         return median(raw[(self._raw_pos - 1 - np.arange(n)) % raw.size])
+
+
+def alpha_from_path(pitch: float, roll: float, vd: float, v: float) -> float:
+    """Angle of attack from the attitude and the flight path [rad]: sin(theta) = cos(alpha) sin(gamma)
+    + sin(alpha) cos(phi) cos(gamma) for body axes pitched by alpha from the air path and banked by
+    phi, so alpha ~ (theta - gamma) / cos(phi), sin(gamma) = -v_d / V (still air: a vertical gust is
+    noise here). The bank's cosine is floored as the turbulence index's load factor is."""
+    gamma = math.asin(min(max(-vd / max(v, 1.0), -1.0), 1.0))
+    return (pitch - gamma) / max(math.cos(roll), LOAD_FACTOR_COS_FLOOR)
 
 
 def median(a: np.ndarray) -> float:
