@@ -35,6 +35,7 @@ mass = {mass:g}          # kg, flight mass (POH weight and balance, pilot + fuel
 wing_area = {S:g}     # m^2, reference wing area (POH dimensions)
 wingspan = {b:g}      # m (POH dimensions)
 prop_diameter = {D:g} # m, propeller datasheet
+propeller = "{prop}"  # {prop_note}
 stall_speed = {vs:g}  # m/s, POH stall speed flaps up at this mass (CAS)
 cruise_speed = {vc:g} # m/s, the pattern cruise IAS the autopilot flies
 max_speed = {vne:g}   # m/s, POH V_NE (IAS)
@@ -65,6 +66,12 @@ rollback_s = 15.0         # s (configs/banshee.toml)
 theta_uu0 = 0.0           # calibrated by `groundfdi calibrate`
 theta_max = 0.08          # |C_x| bound over the envelope (configs/banshee.toml; light aircraft |C_x| < 0.06)
 theta_guard = 0.03        # calibrated by `groundfdi calibrate`
+# drag (28) with the angle of attack (pitch minus the flight-path angle from the GPS vertical speed): a light
+# aircraft climbs near V_Y at alpha 8-15 deg, where C_x = C_L sin(alpha) - C_D cos(alpha) is +0.05..+0.2,
+# and cruises at 0-2 deg (C_x ~ -0.04); one Theta_uu cannot hold both (docs/airspeed.md, "The climb")
+two_parameter = true
+theta_uua_adapt = false   # Theta_uua calibrated from the IMU: an input to the observer, outside the bound (63)
+theta_uua0 = 0.0          # calibrated by `groundfdi calibrate`
 # GLRT blocks of about 0.5 s at this aircraft's {hz} Hz VFR_HUD link, N = 20 blocks
 block = {block}
 window = 20
@@ -119,6 +126,9 @@ def profile_text(af: LightAirframe) -> str:
     return TEMPLATE.format(desc=af.description, name=af.name, mass=af.mass, S=af.wing_area, b=af.wingspan,
                            D=af.propeller.diameter, vs=af.v_stall, vc=af.v_cruise, vne=af.v_ne, k0=k0, k1=k1,
                            fit_note=fit_note, nmax=nmax, nmax_note=nmax_note, hz=hz,
+                           prop="constant_speed" if cs else "fixed_pitch",
+                           prop_note=("governed: the POH's rpm lever holds the shaft speed" if cs else
+                                      "fixed pitch (POH)"),
                            block=max(1, round(0.5 * hz)), dt=1.0 / hz)
 
 

@@ -44,9 +44,12 @@ CALIBRATED_KEYS = ("scale0", "theta_uu0", "ar_r1", "ar_r2", "ar_r3", "pfa_per_ho
                    "scale_guard", "theta_guard", "gps_check_threshold", "level_k", "level_scale0", "level_scale1",
                    "level_start_scale0", "level_start_scale1")
 
+#: fitted only for the two-parameter form (28) (``two_parameter``)
+TWO_PARAMETER_KEYS = ("theta_uua0",)
+
 _CAL_SERIES = ("r1", "r2", "r3", "glrt_r1", "glrt_r2", "glrt_r3", "a_hat", "theta_uu", "turbulence", "armed",
                "level_r1", "level_r2", "level_r3", "armed_r1",
-               "level_start", "level_r5", "gps_incons")
+               "level_start", "level_r5", "gps_incons", "alpha", "cx_imu")
 
 
 def _rolling_line(t: np.ndarray, r: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -59,8 +62,16 @@ def _rolling_line(t: np.ndarray, r: np.ndarray, n: int) -> tuple[np.ndarray, np.
     return ls_line(tw - tw[:, -1:], sliding_window_view(r, n))
 
 
-#: the raw signals the flight's pitot scale is fitted to
-FLIGHT_SCALE_SIGNALS = ("airspeed", "vn", "ve", "alt")
+#: the raw signals the flight's pitot scale is fitted to, and the propeller check's
+FLIGHT_SCALE_SIGNALS = ("airspeed", "vn", "ve", "alt", "engine_speed", "throttle", "groundspeed")
+#: the propeller check: shaft-speed change over this interval against the throttle change [s]
+GOVERNOR_LAG_S = 5.0
+#: ... counting only throttle changes above this (0..1) and needing this many of them
+GOVERNOR_MIN_STEP, GOVERNOR_MIN_PAIRS = 0.05, 20
+#: below this d ln(n) / d throttle the shaft speed does not follow the throttle: a governed
+#: constant-speed propeller. A fixed-pitch propeller absorbs P ~ n^3 (C_P(J) slowly varying), so
+#: d ln n / d throttle ~ 1 / (3 throttle) ~ 0.5 at 70 % throttle; 0.1 is a fifth of that
+GOVERNED_SLOPE = 0.1
 #: the level test's Gumbel fit takes one maximum per flight (normalised by the envelope m0 + m1 s through
 #: them): one flight leaves a single value and nothing to fit
 MIN_LOGS = 2
@@ -96,6 +107,72 @@ def _flight_scale(st: SignalStream, ias: bool, min_speed: float = 15.0) -> float
 
     sol = least_squares(res, [0.0, 0.0, 1.0], loss="soft_l1", f_scale=1.0)
     return float(sol.x[2])
+
+
+def shaft_speed_response(st: SignalStream, min_speed: float) -> tuple[float, int]:
+    """(least-squares d ln(n) / d throttle over ``GOVERNOR_LAG_S`` differences in flight, pairs used):
+    how the engine speed follows the throttle (nan, 0 without both signals or enough throttle moves)."""
+    t, names, idx, val = st
+    if not {"engine_speed", "throttle", "groundspeed"} <= set(names):
+        return math.nan, 0
+    sig = {k: (t[idx == names.index(k)], val[idx == names.index(k)]) for k in ("engine_speed", "throttle",
+                                                                              "groundspeed")}
+    t0 = max(x[0][0] for x in sig.values() if x[0].size)
+    t1 = min(x[0][-1] for x in sig.values() if x[0].size)
+    if t1 - t0 < 10 * GOVERNOR_LAG_S:
+        return math.nan, 0
+    grid = np.arange(t0, t1, 1.0)
+    n, thr, vg = (np.interp(grid, *sig[k]) for k in ("engine_speed", "throttle", "groundspeed"))
+    lag = int(GOVERNOR_LAG_S)
+    fly = (vg > min_speed) & (n > 0.0)
+    ok = fly[lag:] & fly[:-lag]
+    d_thr = thr[lag:] - thr[:-lag]
+    d_ln = np.log(np.maximum(n[lag:], 1e-6)) - np.log(np.maximum(n[:-lag], 1e-6))
+    ok &= np.abs(d_thr) > GOVERNOR_MIN_STEP
+    if ok.sum() < GOVERNOR_MIN_PAIRS:
+        return math.nan, int(ok.sum())
+    return float(np.sum(d_thr[ok] * d_ln[ok]) / np.sum(d_thr[ok] ** 2)), int(ok.sum())
+
+
+def propeller_check(slopes: list[float], declared: str) -> tuple[str | None, str]:
+    """(the propeller type the logs show where it differs from ``declared``, else None; report line)."""
+    good = [x for x in slopes if math.isfinite(x)]
+    if not good:
+        return None, ("propeller: no throttle and engine speed moves in the logs to check "
+                      f"[airframe] propeller = {declared!r} against")
+    med = float(np.median(good))
+    seen = "constant_speed" if med < GOVERNED_SLOPE else "fixed_pitch"
+    line = (f"propeller: engine speed against throttle d ln(n)/d throttle = {med:.3f} (median of {len(good)} "
+            f"logs, {min(good):.3f}..{max(good):.3f}; below {GOVERNED_SLOPE:g}: governed) -> {seen}")
+    if seen == declared:
+        return None, line + ", as the profile says"
+    if seen == "constant_speed":
+        return seen, (line + f"; the profile says {declared!r}: writes [airframe] propeller = 'constant_speed' "
+                      "(the thrust-model residuals R2, R3, R5 then decide nothing: propulsion not diagnosable)")
+    return None, line + f"; the profile says {declared!r}: kept (a declared governor is believed)"
+
+
+def _two_parameter_fit(runs: list[dict[str, np.ndarray]], armed: list[np.ndarray]) -> tuple[float, float, str]:
+    """(Theta_uu0, Theta_uua0, report line) of (28) from the IMU: robust least squares of the C_x the
+    accelerometer sees, (ax - F_T/m) / F_1 at the pitot airspeed, on [1, alpha] over every armed sample."""
+    from scipy.optimize import least_squares
+
+    cx = np.concatenate([r["cx_imu"][m] for r, m in zip(runs, armed, strict=True)])
+    al = np.concatenate([r["alpha"][m] for r, m in zip(runs, armed, strict=True)])
+    ok = np.isfinite(cx) & np.isfinite(al)
+    if ok.sum() < 1000:
+        raise ValueError("calibrate: the two-parameter form (28) needs the IMU's ax in the logs "
+                         f"({int(ok.sum())} samples with ax and an angle of attack)")
+    cx, al = cx[ok], al[ok]
+    sol = least_squares(lambda z: z[0] + z[1] * al - cx, [float(np.median(cx)), 0.0], loss="soft_l1",
+                        f_scale=float(np.std(cx)) or 1.0)
+    c0, c1 = (float(x) for x in sol.x)
+    rms0 = float(np.sqrt(np.mean((cx - np.median(cx)) ** 2)))
+    rms1 = float(np.sqrt(np.mean((cx - c0 - c1 * al) ** 2)))
+    line = (f"two-parameter drag (28) from the IMU: C_x = {c0:.4f} + {c1:.4f} alpha over {cx.size} samples, alpha "
+            f"{np.degrees(np.quantile(al, 0.01)):.1f}..{np.degrees(np.quantile(al, 0.99)):.1f} deg (1-99 %); "
+            f"rms misfit {rms1:.4f} (one parameter: {rms0:.4f})")
+    return c0, c1, line
 
 
 def _block_means(x: np.ndarray, block: int) -> np.ndarray:
@@ -140,6 +217,9 @@ def calibrate_runs(run: Runner, flight_scales: Callable[[], list[float]], base: 
     theta_f = [float(np.median(r["theta_uu"][m][m.sum() // 2:])) for r, m in zip(runs, armed, strict=True)
                if m.any()]
     scale0, theta0 = float(np.median(scale_f)), float(np.median(theta_f))
+    theta_a0, drag_line = 0.0, ""
+    if base.two_parameter:  # (28): both drag parameters from the accelerometer, not the adapted Theta_uu
+        theta0, theta_a0, drag_line = _two_parameter_fit(runs, armed)
     ar = {}
     for k in ("r1", "r2", "r3"):
         blocks = [_block_means(r[k][m], base.block) for r, m in zip(runs, armed, strict=True)]
@@ -149,7 +229,7 @@ def calibrate_runs(run: Runner, flight_scales: Callable[[], list[float]], base: 
             phi = phi * (base.ar_max_sum / total)
         ar[k] = phi if phi.size else np.zeros(1)
     # pass 2: the GLRT statistics with whitening and calibrated starting parameters
-    p2 = replace(base, scale0=scale0, theta_uu0=theta0, ar_r1=[float(x) for x in ar["r1"]],
+    p2 = replace(base, scale0=scale0, theta_uu0=theta0, theta_uua0=theta_a0, ar_r1=[float(x) for x in ar["r1"]],
                  ar_r2=[float(x) for x in ar["r2"]], ar_r3=[float(x) for x in ar["r3"]])
     runs = run(open_loop_params(p2))
     armed = [r["armed"] > 0 for r in runs]
@@ -172,6 +252,8 @@ def calibrate_runs(run: Runner, flight_scales: Callable[[], list[float]], base: 
              f"initial parameters: scale0 a = {scale0:.4f} (flights {min(scale_f):.4f}..{max(scale_f):.4f}), "
              f"theta_uu0 = {theta0:.4f} (flights {min(theta_f):.4f}..{max(theta_f):.4f})",
              "AR pre-whitening: " + ", ".join(f"{k} [{', '.join(f'{c:.3f}' for c in ar[k])}]" for k in ar)]
+    if drag_line:
+        lines.insert(2, drag_line)
     ks, bs, kappas = [], [], []
     s_idx = [f["turbulence"] for f in per_flight]
     s_ref = float(np.median(s_idx))
@@ -293,21 +375,25 @@ def calibrate_runs(run: Runner, flight_scales: Callable[[], list[float]], base: 
         pre + "level_k": level_k, pre + "level_scale0": env["cruise"][0], pre + "level_scale1": env["cruise"][1],
         pre + "level_start_scale0": env["start"][0], pre + "level_start_scale1": env["start"][1],
     }
-    assert {k.rsplit(".", 1)[1] for k in values} == set(CALIBRATED_KEYS)
+    if base.two_parameter:
+        values[pre + "theta_uua0"] = round(theta_a0, 5)
+    assert {k.rsplit(".", 1)[1] for k in values} == set(CALIBRATED_KEYS) | (set(TWO_PARAMETER_KEYS)
+                                                                          if base.two_parameter else set())
     return CalibrationResult(values, "\n".join(lines), per_flight)
 
 
 def log_series(log: Path, profile: Any, prm: AirspeedParams, with_scale: bool) -> tuple[dict[str, np.ndarray],
-                                                                                      list[float]]:
+                                                                                      list[float], list[float]]:
     """One log's part of a calibration pass: the airspeed pipeline's series the fits read (``t``
     and ``_CAL_SERIES``) replayed with ``prm``, and with ``with_scale`` the pitot scale of each of
-    its boots (``_flight_scale``)."""
+    its boots (``_flight_scale``) and how its engine speed follows the throttle (``shaft_speed_response``)."""
     prof = replace(profile, run=["airspeed"], pipelines={**profile.pipelines, "airspeed": prm})
     rec = record_log(log, prof, FLIGHT_SCALE_SIGNALS if with_scale else ())
     s = rec.series["airspeed"]
     ias = profile.telemetry.airspeed_kind == "IAS"
     scales = [_flight_scale(st, ias) for st in rec.signals] if with_scale else []
-    return {k: s[k] for k in ("t", *_CAL_SERIES) if k in s}, scales
+    slopes = [shaft_speed_response(st, profile.airframe.in_flight_speed)[0] for st in rec.signals] if with_scale else []
+    return {k: s[k] for k in ("t", *_CAL_SERIES) if k in s}, scales, slopes
 
 
 @register("airspeed")
@@ -330,16 +416,22 @@ def calibrate(logs: list[Path], profile_path: Path, out_path: Path, pfa_per_hour
         raise ValueError(f"calibrate --pipeline airspeed needs at least {MIN_LOGS} fault-free logs, got {len(logs)}: "
                          "the level envelope m0 + m1 s is fitted through one maximum per flight")
     scales: list[float] = []
+    slopes: list[float] = []
     first = [True]
 
     def run(prm: AirspeedParams) -> list[dict[str, np.ndarray]]:
         out = mapper(log_series, [(log, profile, prm, first[0]) for log in logs])
         if first[0]:
-            scales.extend(a for _s, sc in out for a in sc)
+            scales.extend(a for _s, sc, _sl in out for a in sc)
+            slopes.extend(x for _s, _sc, sl in out for x in sl)
             first[0] = False
-        return [series for series, _sc in out]
+        return [series for series, _sc, _sl in out]
 
     res = calibrate_runs(run, lambda: scales, profile.pipelines["airspeed"], pfa_per_hour)
-    set_values(profile_path, out_path, res.values, note=f"calibrated on {len(logs)} logs")
+    seen, line = propeller_check(slopes, profile.airframe.propeller)
+    values = dict(res.values)
+    if seen is not None:
+        values["airframe.propeller"] = seen
+    set_values(profile_path, out_path, values, note=f"calibrated on {len(logs)} logs")
     load_profile(out_path)  # the written profile must load (and pass the gain bound)
-    return res.report
+    return res.report + "\n" + line
