@@ -214,5 +214,6 @@ class ThrustObserver:
         if adapt:
             tm = self.theta_max
             self.theta_uu = min(max(t1 + w * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1]), -tm), tm)
-            self.theta_uua = min(max(t2 + w * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2]), -tm), tm)
+            if not self.alpha_input:  # a calibrated alpha term is neither adapted nor projected
+                self.theta_uua = min(max(t2 + w * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2]), -tm), tm)
         return r2
