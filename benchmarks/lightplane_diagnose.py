@@ -162,11 +162,12 @@ def main() -> None:
     from groundfdi.replay import replay
 
     res = replay(log, airframe=profile, record_series=True)
-    s = next(iter(res.series.values()))["airspeed"]
+    s = dict(next(iter(res.series.values()))["airspeed"])
+    fl = lp.seeded_flight(a.airframe, a.seed, FLIGHT_S, (CATALOGUE[a.kind][0],) if a.kind else ())
+    s["t"] = s["t"] - fl.boot_offset_s  # series on the boot clock, events and truth on the log's
     events = [e for e in res.events if e["state"] == "raised" and e["pipeline"] == "airspeed"
               and e["severity"] != "info"]
-    faults = (CATALOGUE[a.kind][0],) if a.kind else ()
-    truth = lp.run(lp.seeded_flight(a.airframe, a.seed, FLIGHT_S, faults)).truth
+    truth = lp.run(fl).truth
     p: AirspeedParams = load_profile(profile).pipelines["airspeed"]
     print(f"{a.airframe} seed {a.seed} {a.kind or 'fault-free'}: {len(events)} raised airspeed events; "
           f"log {log}; profile {profile}")
