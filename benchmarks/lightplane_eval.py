@@ -195,6 +195,7 @@ def main() -> None:
     ap.add_argument("--kinds", default=",".join(CATALOGUE), help="comma-separated catalogue names")
     ap.add_argument("--procs", type=int, default=2, choices=(1, 2))
     ap.add_argument("--no-doc", action="store_true", help="print only, do not write docs/lightplane-eval.md")
+    ap.add_argument("--logs-only", action="store_true", help="simulate the logs into the cache and stop")
     ap.add_argument("--reuse-calibration", action="store_true",
                     help="take the calibrated profiles already in the work directory (while iterating)")
     ap.add_argument("--seed-base", type=int, default=FREE_SEED0,
@@ -232,6 +233,8 @@ def main() -> None:
         made = dict(pool.map(make_log, jobs + held, chunksize=1))
         print(f"{len(jobs)} calibration and {len(held)} held-out logs in {logs_dir} "
               f"({time.perf_counter() - t0:.0f} s)", flush=True)
+        if a.logs_only:
+            return
         cal_jobs = [(af, cal[af], str(work / f"{af}.calibrated.toml"), a.reuse_calibration) for af in airframes]
         reports = dict(zip(airframes, pool.map(calibrate, cal_jobs, chunksize=1), strict=True))
         print(f"calibrated ({time.perf_counter() - t0:.0f} s)", flush=True)

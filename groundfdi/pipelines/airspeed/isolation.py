@@ -22,6 +22,11 @@ GPS: R1 + R3 or the GPS check), and each needs its hypothesis to beat the others
 ``isolation_margin`` (2 ln of the likelihood ratio). A signature held ``isolation_hold_s`` whose
 hypothesis does not beat the others clearly is ``airspeed_inconsistent``: a warning, upgraded by
 a later clear decision, never a guessed critical.
+
+Without a thrust model (``Signatures.thrust`` False: a governed constant-speed propeller, whose
+thrust is no function of shaft speed and airspeed) R2 and R5 carry no weight, propulsion is no
+hypothesis, and R1 alone is the detection: the pitot where the GPS check finds the GPS consistent,
+otherwise ``airspeed_inconsistent`` (pitot or GPS).
 """
 
 from __future__ import annotations
