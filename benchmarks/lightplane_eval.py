@@ -239,7 +239,11 @@ def main() -> None:
         reports = dict(zip(airframes, pool.map(calibrate, cal_jobs, chunksize=1), strict=True))
         print(f"calibrated ({time.perf_counter() - t0:.0f} s)", flush=True)
         rjobs = [(p, reports[af][0], af, seed, kind, made[p]) for p, af, seed, kind in held]
-        scores = pool.map(replay_score, rjobs, chunksize=1)
+        scores = []
+        partial = work / f"scores_{a.seed_base}.partial.json"
+        for sc in pool.imap(replay_score, rjobs, chunksize=1):  # in order; the partial file grows as they come
+            scores.append(sc)
+            partial.write_text(json.dumps([vars(x) for x in scores], indent=1))
     crashed = [f"{p} at {t:.0f} s" for p, t in made.items() if t is not None]
     rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
                          cwd=ROOT).stdout.strip()
