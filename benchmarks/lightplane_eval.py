@@ -195,6 +195,8 @@ def main() -> None:
     ap.add_argument("--kinds", default=",".join(CATALOGUE), help="comma-separated catalogue names")
     ap.add_argument("--procs", type=int, default=2, choices=(1, 2))
     ap.add_argument("--no-doc", action="store_true", help="print only, do not write docs/lightplane-eval.md")
+    ap.add_argument("--replay-airframes", default="", help="replay only these airframes' held-out flights "
+                    "(the seeds stay those of the whole --airframes set)")
     ap.add_argument("--logs-only", action="store_true", help="simulate the logs into the cache and stop")
     ap.add_argument("--reuse-calibration", action="store_true",
                     help="take the calibrated profiles already in the work directory (while iterating)")
@@ -229,6 +231,10 @@ def main() -> None:
         for i, af in enumerate(airframes):
             seed = fault_seed(kind, i, a.seed_base)
             held.append((str(log_path(logs_dir, af, seed, kind)), af, seed, kind))
+    if a.replay_airframes:  # the same seeds and assignment, only these airframes' flights
+        keep = set(a.replay_airframes.split(","))
+        held = [h for h in held if h[1] in keep]
+        n_free = sum(1 for h in held if not h[3])
     with Pool(a.procs) as pool:
         made = dict(pool.map(make_log, jobs + held, chunksize=1))
         print(f"{len(jobs)} calibration and {len(held)} held-out logs in {logs_dir} "

@@ -208,7 +208,12 @@ def decide(p: AirspeedParams, g: Triple, gam: Triple, lv: LevelState, guards: tu
     # in their start window the residuals decide but do not freeze: the wind and the drag parameter of
     # a new airframe must be allowed to settle (a freeze there held them at their first guesses, and
     # the airframe's own drag then looked like a fault for the rest of the flight)
-    half = (armed_r1 and not lv.start1 and (g1 > ff * gam[0] or g3 > ff * gam[2] or z1 > lf or z3 > lf
+    # without a thrust model R1's level does not freeze either: the freeze keeps R3 independent of the pitot
+    # (Sec. VIII), and there is no R3; a wind estimate frozen at 0.6 of R1's threshold turns its error into
+    # an R1 that swings with the heading, beyond the envelope calibrated with the EKF adapting (the tourer's
+    # R1 + GPSok false alarms). R1's GLRT at gamma/2 (the paper's rule) and the scale guard still freeze
+    r1_level_freezes = z1 > lf if thrust else False
+    half = (armed_r1 and not lv.start1 and (g1 > ff * gam[0] or g3 > ff * gam[2] or r1_level_freezes or z3 > lf
                                             or scale_dev)) or (
         armed and not lv.start2 and (g2 > ff * gam[1] or z2 > lf or z5 > lf or theta_dev))
     uf = p.unfreeze_fraction
