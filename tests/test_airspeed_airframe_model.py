@@ -40,6 +40,7 @@ def test_calibrated_alpha_term_is_an_input_and_is_not_adapted():
     model = ThrustModel(mass=750.0, wing_area=14.9, prop_diameter=1.75, k_t0=0.1, k_t1=-0.08)
     a = ThrustObserver(model, gain=0.3, adaptation_gain=2e-5, theta_uu=-0.04, theta_uua=1.1, two_parameter=True)
     a.alpha_input = True
+    a.theta_uuaa = 3.0  # C_x's alpha^2 coefficient
     b = ThrustObserver(model, gain=0.3, adaptation_gain=2e-5, theta_uu=-0.04)
     a.initialise(30.0)
     b.initialise(30.0)
@@ -48,7 +49,7 @@ def test_calibrated_alpha_term_is_an_input_and_is_not_adapted():
     for _ in range(500):
         v = 28.0 + 0.3 * rng.standard_normal()
         f1 = model.f1(v, rho)
-        pitch_b = math.asin(math.sin(pitch) - f1 * 1.1 * alpha / G0)  # the same force as a gravity change
+        pitch_b = math.asin(math.sin(pitch) - f1 * (1.1 + 3.0 * alpha) * alpha / G0)  # as a gravity change
         assert a.step(v, n, pitch, rho, dt, alpha) == pytest.approx(b.step(v, n, pitch_b, rho, dt), abs=1e-9)
     assert a.theta_uua == 1.1
     assert a.theta_uu == pytest.approx(b.theta_uu, abs=1e-12) and a.theta_uu != -0.04  # Theta_uu adapts
@@ -124,6 +125,12 @@ def test_two_parameter_drag_is_fitted_to_the_imu():
         cx = -0.04 + 0.9 * al + 0.01 * rng.standard_t(3, al.size)
         runs.append({"alpha": al, "cx_imu": cx})
         armed.append(np.ones(al.size, dtype=bool))
-    c0, c1, line = _two_parameter_fit(runs, armed)
-    assert c0 == pytest.approx(-0.04, abs=0.002) and c1 == pytest.approx(0.9, abs=0.02)
+    c0, c1, c2, line = _two_parameter_fit(runs, armed, quadratic=False)
+    assert c0 == pytest.approx(-0.04, abs=0.002) and c1 == pytest.approx(0.9, abs=0.02) and c2 == 0.0
     assert "two-parameter drag" in line
+    # the climb's shape: the lift's forward component C_L sin(alpha) ~ C_L_alpha alpha^2
+    for r in runs:
+        r["cx_imu"] = r["cx_imu"] + 3.4 * r["alpha"] ** 2
+    c0, c1, c2, _ = _two_parameter_fit(runs, armed)
+    assert c0 == pytest.approx(-0.04, abs=0.003) and c1 == pytest.approx(0.9, abs=0.06)
+    assert c2 == pytest.approx(3.4, abs=0.25)

@@ -46,7 +46,7 @@ CALIBRATED_KEYS = ("scale0", "theta_uu0", "ar_r1", "ar_r2", "ar_r3", "pfa_per_ho
                    "level_start_scale0", "level_start_scale1")
 
 #: fitted only for the two-parameter form (28) (``two_parameter``)
-TWO_PARAMETER_KEYS = ("theta_uua0",)
+TWO_PARAMETER_KEYS = ("theta_uua0", "theta_uuaa0")
 
 _CAL_SERIES = ("r1", "r2", "r3", "glrt_r1", "glrt_r2", "glrt_r3", "a_hat", "theta_uu", "turbulence", "armed",
                "level_r1", "level_r2", "level_r3", "armed_r1",
@@ -102,9 +102,11 @@ def _flight_scale(st: SignalStream, ias: bool, min_speed: float = 15.0) -> float
     return float(sol.x[2])
 
 
-def _two_parameter_fit(runs: list[dict[str, np.ndarray]], armed: list[np.ndarray]) -> tuple[float, float, str]:
-    """(Theta_uu0, Theta_uua0, report line) of (28) from the IMU: robust least squares of the C_x the
-    accelerometer sees, (ax - F_T/m) / F_1 at the pitot airspeed, on [1, alpha] over every armed sample."""
+def _two_parameter_fit(runs: list[dict[str, np.ndarray]], armed: list[np.ndarray],
+                       quadratic: bool = True) -> tuple[float, float, float, str]:
+    """(Theta_uu0, Theta_uua0, the alpha^2 coefficient, report line) of (28) from the IMU: robust least
+    squares of the C_x the accelerometer sees, (ax - F_T/m) / F_1 at the pitot airspeed, on [1, alpha,
+    alpha^2] (``quadratic``; else [1, alpha]) over every armed sample."""
     from scipy.optimize import least_squares
 
     cx = np.concatenate([r["cx_imu"][m] for r, m in zip(runs, armed, strict=True)])
@@ -114,15 +116,16 @@ def _two_parameter_fit(runs: list[dict[str, np.ndarray]], armed: list[np.ndarray
         raise ValueError("calibrate: the two-parameter form (28) needs the IMU's ax in the logs "
                          f"({int(ok.sum())} samples with ax and an angle of attack)")
     cx, al = cx[ok], al[ok]
-    sol = least_squares(lambda z: z[0] + z[1] * al - cx, [float(np.median(cx)), 0.0], loss="soft_l1",
-                        f_scale=float(np.std(cx)) or 1.0)
-    c0, c1 = (float(x) for x in sol.x)
+    q = 1.0 if quadratic else 0.0
+    sol = least_squares(lambda z: z[0] + z[1] * al + q * z[2] * al * al - cx, [float(np.median(cx)), 0.0, 0.0],
+                        loss="soft_l1", f_scale=float(np.std(cx)) or 1.0)
+    c0, c1, c2 = float(sol.x[0]), float(sol.x[1]), float(sol.x[2]) * q
     rms0 = float(np.sqrt(np.mean((cx - np.median(cx)) ** 2)))
-    rms1 = float(np.sqrt(np.mean((cx - c0 - c1 * al) ** 2)))
-    line = (f"two-parameter drag (28) from the IMU: C_x = {c0:.4f} + {c1:.4f} alpha over {cx.size} samples, alpha "
-            f"{np.degrees(np.quantile(al, 0.01)):.1f}..{np.degrees(np.quantile(al, 0.99)):.1f} deg (1-99 %); "
-            f"rms misfit {rms1:.4f} (one parameter: {rms0:.4f})")
-    return c0, c1, line
+    rms1 = float(np.sqrt(np.mean((cx - c0 - c1 * al - c2 * al * al) ** 2)))
+    line = (f"two-parameter drag (28) from the IMU: C_x = {c0:.4f} + {c1:.4f} alpha + {c2:.4f} alpha^2 over {cx.size} "
+            f"samples, alpha {np.degrees(np.quantile(al, 0.01)):.1f}..{np.degrees(np.quantile(al, 0.99)):.1f} deg "
+            f"(1-99 %); rms misfit {rms1:.4f} (one parameter: {rms0:.4f})")
+    return c0, c1, c2, line
 
 
 def _block_means(x: np.ndarray, block: int) -> np.ndarray:
@@ -167,9 +170,9 @@ def calibrate_runs(run: Runner, flight_scales: Callable[[], list[float]], base: 
     theta_f = [float(np.median(r["theta_uu"][m][m.sum() // 2:])) for r, m in zip(runs, armed, strict=True)
                if m.any()]
     scale0, theta0 = float(np.median(scale_f)), float(np.median(theta_f))
-    theta_a0, drag_line = 0.0, ""
-    if base.two_parameter:  # (28): both drag parameters from the accelerometer, not the adapted Theta_uu
-        theta0, theta_a0, drag_line = _two_parameter_fit(runs, armed)
+    theta_a0, theta_aa0, drag_line = 0.0, 0.0, ""
+    if base.two_parameter:  # (28): the drag parameters from the accelerometer, not the adapted Theta_uu
+        theta0, theta_a0, theta_aa0, drag_line = _two_parameter_fit(runs, armed, quadratic=not base.theta_uua_adapt)
     ar = {}
     for k in ("r1", "r2", "r3"):
         blocks = [_block_means(r[k][m], base.block) for r, m in zip(runs, armed, strict=True)]
@@ -179,7 +182,8 @@ def calibrate_runs(run: Runner, flight_scales: Callable[[], list[float]], base: 
             phi = phi * (base.ar_max_sum / total)
         ar[k] = phi if phi.size else np.zeros(1)
     # pass 2: the GLRT statistics with whitening and calibrated starting parameters
-    p2 = replace(base, scale0=scale0, theta_uu0=theta0, theta_uua0=theta_a0, ar_r1=[float(x) for x in ar["r1"]],
+    p2 = replace(base, scale0=scale0, theta_uu0=theta0, theta_uua0=theta_a0, theta_uuaa0=theta_aa0,
+                 ar_r1=[float(x) for x in ar["r1"]],
                  ar_r2=[float(x) for x in ar["r2"]], ar_r3=[float(x) for x in ar["r3"]])
     runs = run(open_loop_params(p2))
     armed = [r["armed"] > 0 for r in runs]
@@ -327,6 +331,7 @@ def calibrate_runs(run: Runner, flight_scales: Callable[[], list[float]], base: 
     }
     if base.two_parameter:
         values[pre + "theta_uua0"] = round(theta_a0, 5)
+        values[pre + "theta_uuaa0"] = round(theta_aa0, 5)
     assert {k.rsplit(".", 1)[1] for k in values} == set(CALIBRATED_KEYS) | (set(TWO_PARAMETER_KEYS)
                                                                           if base.two_parameter else set())
     return CalibrationResult(values, "\n".join(lines), per_flight)

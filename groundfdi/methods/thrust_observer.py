@@ -157,6 +157,7 @@ class ThrustObserver:
         self.frozen = False
         self.open_loop_when_frozen = True
         self.alpha_input = False  # (28)'s alpha term calibrated, at the pitot airspeed (module doc)
+        self.theta_uuaa = 0.0  # with alpha_input: the calibrated alpha^2 coefficient of C_x
         self.innovation = 0.0
 
     def initialise(self, u: float) -> None:
@@ -201,7 +202,7 @@ class ThrustObserver:
         poly = self.model.polynomial(n, rho)
         gravity = G0 * math.sin(pitch)
         if self.alpha_input:  # F_1(v_pitot) Th_uua alpha as an input (module doc); Th_uua not adapted
-            gravity -= poly[2] * v_pitot * v_pitot * t2 * alpha
+            gravity -= poly[2] * v_pitot * v_pitot * (t2 + self.theta_uuaa * alpha) * alpha
             alpha = 0.0
         args = (v_pitot, poly, gravity, alpha, closed, adapt)
         k1 = self._rates(u0, t1, t2, *args)

@@ -54,6 +54,9 @@ class AirspeedParams:
                                    units="s^3/m^2", lo=0.0)
     theta_uu0: float = param(0.0, doc="calibrated Theta_uu (29) the observer starts from", lo=-1.0, hi=1.0)
     theta_uua0: float = param(0.0, doc="calibrated Theta_uua (28), two-parameter form only", lo=-10.0, hi=10.0)
+    theta_uuaa0: float = param(0.0, doc="calibrated coefficient of alpha^2 in C_x, with theta_uua_adapt false only: "
+                               "C_x = C_L sin(alpha) - C_D cos(alpha) ~ c0 + c1 alpha + c2 alpha^2 with C_L linear in "
+                               "alpha (the climb at high alpha)", lo=-50.0, hi=50.0)
     theta_max: float = param(0.08, doc="projection bound |Theta| <= theta_max (Appendix B)", lo=1e-4)
     two_parameter: bool = param(False, doc="use F_Ax of (28) with the angle of attack: the aoa signal when it is "
                                 "fresh, else the pitch minus the flight-path angle from the GPS vertical speed")

@@ -97,6 +97,8 @@ class ResidualGenerator:
                                        two_parameter=p.two_parameter)
         self.observer.open_loop_when_frozen = p.freeze_open_loop
         self.observer.alpha_input = p.two_parameter and not p.theta_uua_adapt
+        self.observer.theta_uuaa = p.theta_uuaa0 if self.observer.alpha_input else 0.0
+        self._cx_alpha2 = self.observer.theta_uuaa  # R5's alpha^2 term: the same calibrated coefficient
         self.turbulence = RunningRMS(p.weather_tau_s, p.weather_mean_tau_s)
         self._t_az = -math.inf
         self._wind_ls = WindTriangleLS()
@@ -200,7 +202,8 @@ class ResidualGenerator:
             # and a fault until the freeze); the airframe's own offset is in the running mean below
             u = inp.v_pitot
             poly = self.observer.model.polynomial(inp.n, inp.rho)
-            r5 = val["ax"] - self.observer.model.force(poly, u, p.theta_uu0 + p.theta_uua0 * inp.alpha)
+            c_x = p.theta_uu0 + (p.theta_uua0 + self._cx_alpha2 * inp.alpha) * inp.alpha
+            r5 = val["ax"] - self.observer.model.force(poly, u, c_x)
             f1 = poly[2] * u * u
             if f1 > 0.0:  # what calibrate fits theta_uu0, theta_uua0 to (two-parameter form)
                 cx_imu = (val["ax"] - poly[0] - poly[1] * u) / f1
