@@ -66,12 +66,12 @@ rollback_s = 15.0         # s (configs/banshee.toml)
 theta_uu0 = 0.0           # calibrated by `groundfdi calibrate`
 theta_max = 0.08          # |C_x| bound over the envelope (configs/banshee.toml; light aircraft |C_x| < 0.06)
 theta_guard = 0.03        # calibrated by `groundfdi calibrate`
-# drag (28) with the angle of attack (pitch minus the flight-path angle from the GPS vertical speed): a light
-# aircraft climbs near V_Y at alpha 8-15 deg, where C_x = C_L sin(alpha) - C_D cos(alpha) is +0.05..+0.2,
-# and cruises at 0-2 deg (C_x ~ -0.04); one Theta_uu cannot hold both (docs/airspeed.md, "The climb")
-two_parameter = true
-theta_uua_adapt = false   # Theta_uua calibrated from the IMU: an input to the observer, outside the bound (63)
-theta_uua0 = 0.0          # calibrated by `groundfdi calibrate`
+# drag (28) with the angle of attack (pitch minus the flight-path angle) is available (docs/airspeed.md, "The
+# climb") but off: with the linear alpha term fitted on these airframes' calibration flights the held-out
+# evaluation got worse (750 kg trainer 5 -> 9 false alarms, one wrong isolation on the high-wing's power drop;
+# docs/lightplane-eval.md, "After the false-alarm work")
+two_parameter = false
+theta_uua_adapt = false   # with two_parameter: Theta_uua calibrated from the IMU, an input to the observer
 # GLRT blocks of about 0.5 s at this aircraft's {hz} Hz VFR_HUD link, N = 20 blocks
 block = {block}
 window = 20
