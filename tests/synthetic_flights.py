@@ -9,7 +9,7 @@ import numpy as np
 from groundfdi.calibrate.airspeed import _CAL_SERIES
 
 
-def synthetic_flight(seed: int, n: int, dt: float = 0.04) -> tuple[dict[str, np.ndarray], list[float]]:
+def synthetic_flight(seed: int, n: int, dt: float = 0.04) -> tuple[dict[str, np.ndarray], list[float], list[float]]:
     """n armed samples: residuals and levels about 0, GLRT statistics Weibull-like in [0.05, 8],
     turbulence 0.5..1.5, the first tenth in the level test's start window; one pitot scale."""
     rng = np.random.default_rng(seed)
@@ -28,4 +28,4 @@ def synthetic_flight(seed: int, n: int, dt: float = 0.04) -> tuple[dict[str, np.
     s["gps_incons"] = rng.uniform(0, 1, n)
     s["gps_incons"][::97] = np.nan
     assert set(_CAL_SERIES) <= set(s)
-    return s, [1.0 + 0.01 * rng.normal()]
+    return s, [1.0 + 0.01 * rng.normal()], []

@@ -20,17 +20,18 @@ from . import register, serial_map
 from .airspeed_fits import CALIBRATED_KEYS, CalibrationResult, Flight, calibrate_runs, open_loop_params
 from .driver import SignalStream, record_log, run_stream
 from .pooled import Corpus
+from .propeller import propeller_check, shaft_speed_response
 
 __all__ = ["CALIBRATED_KEYS", "CalibrationResult", "calibrate", "calibrate_streams", "log_series", "open_loop_params"]
 
 
 _CAL_SERIES = ("r1", "r2", "r3", "glrt_r1", "glrt_r2", "glrt_r3", "a_hat", "theta_uu", "turbulence", "armed",
                "level_r1", "level_r2", "level_r3", "armed_r1",
-               "level_start", "level_r5", "gps_incons")
+               "level_start", "level_r5", "gps_incons", "alpha", "cx_imu")
 
 
-#: the raw signals the flight's pitot scale is fitted to
-FLIGHT_SCALE_SIGNALS = ("airspeed", "vn", "ve", "alt")
+#: the raw signals the flight's pitot scale is fitted to, and the propeller check's
+FLIGHT_SCALE_SIGNALS = ("airspeed", "vn", "ve", "alt", "engine_speed", "throttle", "groundspeed")
 #: the level test's Gumbel fit takes one maximum per flight (normalised by the envelope m0 + m1 s through
 #: them): one flight leaves a single value and nothing to fit
 MIN_LOGS = 2
@@ -74,24 +75,28 @@ def calibrate_streams(streams: list[SignalStream], profile: Any, pfa_per_hour: f
     base: AirspeedParams = params if params is not None else profile.pipelines["airspeed"]
     ias = profile.telemetry.airspeed_kind == "IAS"
 
+    fs = profile.airframe.in_flight_speed
+
     def run(prm: AirspeedParams, first: bool) -> list[Flight]:
         return [(run_stream(AirspeedPipeline(prm, profile), st, _CAL_SERIES), [_flight_scale(st, ias)] if first
-                 else []) for st in streams]
+                 else [], [shaft_speed_response(st, fs)[0]] if first else []) for st in streams]
 
     return calibrate_runs(serial_map, run, base, pfa_per_hour)
 
 
-def log_series(log: Path, profile: Any, prm: AirspeedParams, with_scale: bool) -> tuple[dict[str, np.ndarray],
-                                                                                      list[float]]:
+def log_series(log: Path, profile: Any, prm: AirspeedParams, with_scale: bool) -> Flight:
     """One log's part of a calibration pass: the airspeed pipeline's series the fits read (``t``
     and ``_CAL_SERIES``) replayed with ``prm``, and with ``with_scale`` the pitot scale of each of
-    its boots (``_flight_scale``)."""
+    its boots (``_flight_scale``) and how its engine speed follows the throttle
+    (``shaft_speed_response``)."""
     prof = replace(profile, run=["airspeed"], pipelines={**profile.pipelines, "airspeed": prm})
     rec = record_log(log, prof, FLIGHT_SCALE_SIGNALS if with_scale else ())
     s = rec.series["airspeed"]
     ias = profile.telemetry.airspeed_kind == "IAS"
     scales = [_flight_scale(st, ias) for st in rec.signals] if with_scale else []
-    return {k: s[k] for k in ("t", *_CAL_SERIES) if k in s}, scales
+    slopes = ([shaft_speed_response(st, profile.airframe.in_flight_speed)[0] for st in rec.signals]
+              if with_scale else [])
+    return {k: s[k] for k in ("t", *_CAL_SERIES) if k in s}, scales, slopes
 
 
 @register("airspeed")
@@ -119,6 +124,10 @@ def calibrate(logs: list[Path], profile_path: Path, out_path: Path, pfa_per_hour
         return mapper.keep(log_series, [(log, profile, prm, first) for log in logs])
 
     res = calibrate_runs(mapper, run, profile.pipelines["airspeed"], pfa_per_hour)
-    set_values(profile_path, out_path, res.values, note=f"calibrated on {len(logs)} logs")
+    seen, line = propeller_check(res.shaft_slopes, profile.airframe.propeller)
+    values = dict(res.values)
+    if seen is not None:
+        values["airframe.propeller"] = seen
+    set_values(profile_path, out_path, values, note=f"calibrated on {len(logs)} logs")
     load_profile(out_path)  # the written profile must load (and pass the gain bound)
-    return res.report
+    return res.report + "\n" + line

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -28,13 +28,16 @@ from ..methods.weibull_threshold import (
 from ..pipelines.airspeed import RESIDUALS, AirspeedParams
 from .pooled import Corpus, pooled_median, pooled_quantiles, pooled_span, pooled_weibull_tail
 
+#: fitted only for the two-parameter form (28) (``two_parameter``)
+TWO_PARAMETER_KEYS = ("theta_uua0", "theta_uuaa0")
+
 #: the parameters ``calibrate`` fits (and writes into a profile)
 CALIBRATED_KEYS = ("scale0", "theta_uu0", "ar_r1", "ar_r2", "ar_r3", "pfa_per_hour", "weibull_k", "weibull_b",
                    "weather_ref", "weather_exponent", "reset_axis_r", "reset_axis_slope", "alarm_joint_level",
                    "scale_guard", "theta_guard", "gps_check_threshold", "level_k", "level_scale0", "level_scale1",
                    "level_start_scale0", "level_start_scale1")
 
-Flight = tuple[dict[str, np.ndarray], list[float]]
+Flight = tuple[dict[str, np.ndarray], list[float], list[float]]  # series, pitot scales, shaft-speed slopes
 #: ``run(params, first)`` -> the flights replayed with ``params``, kept in the corpus (with their
 #: pitot scales when ``first``)
 Runner = Callable[[AirspeedParams, bool], list[Any]]
@@ -45,6 +48,8 @@ class CalibrationResult:
     values: dict[str, Any]  # "pipelines.airspeed.KEY" -> value
     report: str
     per_flight: list[dict[str, Any]]
+    #: per boot, how the engine speed follows the throttle (calibrate.propeller's check)
+    shaft_slopes: list[float] = field(default_factory=list)
 
 
 def open_loop_params(p: AirspeedParams) -> AirspeedParams:
@@ -74,11 +79,40 @@ def _armed(f: Flight) -> np.ndarray:
     return f[0]["armed"] > 0
 
 
-def _first_pass(f: Flight) -> tuple[int, float | None, list[float]]:
-    """(armed samples, the drag parameter the flight settles on, its pitot scales)."""
+def _first_pass(f: Flight) -> tuple[int, float | None, list[float], list[float]]:
+    """(armed samples, the drag parameter the flight settles on, its pitot scales, its shaft-speed slopes)."""
     r, m = f[0], _armed(f)
     theta = float(np.median(r["theta_uu"][m][m.sum() // 2:])) if m.any() else None
-    return int(m.sum()), theta, list(f[1])
+    return int(m.sum()), theta, list(f[1]), list(f[2])
+
+
+def _cx_alpha(f: Flight) -> tuple[np.ndarray, np.ndarray]:
+    """The armed samples' C_x from the IMU and alpha (the two-parameter drag fit's input)."""
+    m = _armed(f)
+    return f[0]["cx_imu"][m], f[0]["alpha"][m]
+
+
+def _two_parameter_fit(cx: np.ndarray, al: np.ndarray, quadratic: bool = True) -> tuple[float, float, float, str]:
+    """(Theta_uu0, Theta_uua0, the alpha^2 coefficient, report line) of (28) from the IMU: robust least
+    squares of the C_x the accelerometer sees, (ax - F_T/m) / F_1 at the pitot airspeed, on [1, alpha,
+    alpha^2] (``quadratic``; else [1, alpha]) over every armed sample."""
+    from scipy.optimize import least_squares
+
+    ok = np.isfinite(cx) & np.isfinite(al)
+    if ok.sum() < 1000:
+        raise ValueError("calibrate: the two-parameter form (28) needs the IMU's ax in the logs "
+                         f"({int(ok.sum())} samples with ax and an angle of attack)")
+    cx, al = cx[ok], al[ok]
+    q = 1.0 if quadratic else 0.0
+    sol = least_squares(lambda z: z[0] + z[1] * al + q * z[2] * al * al - cx, [float(np.median(cx)), 0.0, 0.0],
+                        loss="soft_l1", f_scale=float(np.std(cx)) or 1.0)
+    c0, c1, c2 = float(sol.x[0]), float(sol.x[1]), float(sol.x[2]) * q
+    rms0 = float(np.sqrt(np.mean((cx - np.median(cx)) ** 2)))
+    rms1 = float(np.sqrt(np.mean((cx - c0 - c1 * al - c2 * al * al) ** 2)))
+    line = (f"two-parameter drag (28) from the IMU: C_x = {c0:.4f} + {c1:.4f} alpha + {c2:.4f} alpha^2 over {cx.size} "
+            f"samples, alpha {np.degrees(np.quantile(al, 0.01)):.1f}..{np.degrees(np.quantile(al, 0.99)):.1f} deg "
+            f"(1-99 %); rms misfit {rms1:.4f} (one parameter: {rms0:.4f})")
+    return c0, c1, c2, line
 
 
 def _blocks(f: Flight, k: str, block: int) -> np.ndarray:
@@ -205,11 +239,20 @@ def calibrate_runs(corpus: Corpus, run: Runner, base: AirspeedParams, pfa_per_ho
     per_window = base.window * base.block
     try:
         first = list(corpus.each(_first_pass, kept))
-        if not any(n > per_window * 10 for n, _t, _s in first):
+        if not any(n > per_window * 10 for n, _t, _s, _sl in first):
             raise ValueError("calibrate: no log has enough flight (ground speed above flight speed) to calibrate on")
-        scale_f = [a for _n, _t, sc in first for a in sc if math.isfinite(a)]
-        theta_f = [t for _n, t, _s in first if t is not None]
+        scale_f = [a for _n, _t, sc, _sl in first for a in sc if math.isfinite(a)]
+        theta_f = [t for _n, t, _s, _sl in first if t is not None]
+        slopes = [x for _n, _t, _s, sl in first for x in sl]
         scale0, theta0 = float(np.median(scale_f)), float(np.median(theta_f))
+        drag: tuple[float, float, str] = (0.0, 0.0, "")
+        if base.two_parameter:  # (28): the drag parameters from the accelerometer, not the adapted Theta_uu
+            # the robust fit takes every armed sample: brought here (the one fit not from fixed-size sums)
+            pairs = list(corpus.each(_cx_alpha, kept))
+            theta0, ta, taa, line = _two_parameter_fit(np.concatenate([c for c, _a in pairs]),
+                                                       np.concatenate([a for _c, a in pairs]),
+                                                       quadratic=not base.theta_uua_adapt)
+            drag = (ta, taa, line)
         ar = {}
         for k in ("r1", "r2", "r3"):
             phi = pooled_ar(corpus, kept, k, base.block, base.ar_order)
@@ -220,18 +263,21 @@ def calibrate_runs(corpus: Corpus, run: Runner, base: AirspeedParams, pfa_per_ho
     finally:
         corpus.drop(kept)
     # pass 2: the GLRT statistics with whitening and calibrated starting parameters
-    p2 = replace(base, scale0=scale0, theta_uu0=theta0, ar_r1=[float(x) for x in ar["r1"]],
+    p2 = replace(base, scale0=scale0, theta_uu0=theta0, theta_uua0=drag[0], theta_uuaa0=drag[1],
+                 ar_r1=[float(x) for x in ar["r1"]],
                  ar_r2=[float(x) for x in ar["r2"]], ar_r3=[float(x) for x in ar["r3"]])
     every = run(open_loop_params(p2), False)
     try:
-        return _second_pass_fits(corpus, every, base, pfa_per_hour, scale0, theta0, scale_f, theta_f, ar)
+        res = _second_pass_fits(corpus, every, base, pfa_per_hour, scale0, theta0, scale_f, theta_f, ar, drag)
     finally:
         corpus.drop(every)
+    res.shaft_slopes = slopes
+    return res
 
 
 def _second_pass_fits(corpus: Corpus, every: list[Any], base: AirspeedParams, pfa_per_hour: float, scale0: float,
                       theta0: float, scale_f: list[float], theta_f: list[float],
-                      ar: dict[str, np.ndarray]) -> CalibrationResult:
+                      ar: dict[str, np.ndarray], drag: tuple[float, float, str]) -> CalibrationResult:
     per_window = base.window * base.block
     rows = list(corpus.each(_second_pass, every, base.tail_fraction, per_window))
     keep = [i for i, row in enumerate(rows) if row["armed"] > per_window * 10]
@@ -251,6 +297,8 @@ def _second_pass_fits(corpus: Corpus, every: list[Any], base: AirspeedParams, pf
              f"initial parameters: scale0 a = {scale0:.4f} (flights {min(scale_f):.4f}..{max(scale_f):.4f}), "
              f"theta_uu0 = {theta0:.4f} (flights {min(theta_f):.4f}..{max(theta_f):.4f})",
              "AR pre-whitening: " + ", ".join(f"{k} [{', '.join(f'{c:.3f}' for c in ar[k])}]" for k in ar)]
+    if drag[2]:
+        lines.insert(2, drag[2])
     ks, bs, kappas = [], [], []
     s_idx = [f["turbulence"] for f in per_flight]
     s_ref = float(np.median(s_idx))
@@ -344,5 +392,9 @@ def _second_pass_fits(corpus: Corpus, every: list[Any], base: AirspeedParams, pf
         pre + "level_k": level_k, pre + "level_scale0": env["cruise"][0], pre + "level_scale1": env["cruise"][1],
         pre + "level_start_scale0": env["start"][0], pre + "level_start_scale1": env["start"][1],
     }
-    assert {k.rsplit(".", 1)[1] for k in values} == set(CALIBRATED_KEYS)
+    if base.two_parameter:
+        values[pre + "theta_uua0"] = round(drag[0], 5)
+        values[pre + "theta_uuaa0"] = round(drag[1], 5)
+    assert {k.rsplit(".", 1)[1] for k in values} == set(CALIBRATED_KEYS) | (set(TWO_PARAMETER_KEYS)
+                                                                          if base.two_parameter else set())
     return CalibrationResult(values, "\n".join(lines), per_flight)

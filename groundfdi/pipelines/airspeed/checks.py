@@ -187,10 +187,16 @@ class Decisions(NamedTuple):
 
 
 def decide(p: AirspeedParams, g: Triple, gam: Triple, lv: LevelState, guards: tuple[bool, bool], armed: bool,
-           armed_r1: bool) -> Decisions:
+           armed_r1: bool, thrust: bool = True) -> Decisions:
+    """``thrust`` False: the thrust-model residuals (R2, R3 = R2 - R1, R5, the Theta_uu guard) carry no
+    evidence (a constant-speed propeller: thrust is no function of shaft speed and airspeed) and
+    decide nothing, freeze nothing."""
     g1, g2, g3 = g
     z1, z2, z3, z5 = lv.z
     scale_dev, theta_dev = guards
+    if not thrust:
+        g2 = g3 = z2 = z3 = z5 = 0.0
+        theta_dev = False
     # R2's decision includes R5's: both compare the pitot with the thrust model (R5 through the measured
     # specific force, which gusts hardly reach)
     d = (armed_r1 and (g1 > gam[0] or z1 > 1.0 or scale_dev),
@@ -202,11 +208,16 @@ def decide(p: AirspeedParams, g: Triple, gam: Triple, lv: LevelState, guards: tu
     # in their start window the residuals decide but do not freeze: the wind and the drag parameter of
     # a new airframe must be allowed to settle (a freeze there held them at their first guesses, and
     # the airframe's own drag then looked like a fault for the rest of the flight)
-    half = (armed_r1 and not lv.start1 and (g1 > ff * gam[0] or g3 > ff * gam[2] or z1 > lf or z3 > lf
+    # without a thrust model R1's level does not freeze either: the freeze keeps R3 independent of the pitot
+    # (Sec. VIII), and there is no R3; a wind estimate frozen at 0.6 of R1's threshold turns its error into
+    # an R1 that swings with the heading, beyond the envelope calibrated with the EKF adapting (the tourer's
+    # R1 + GPSok false alarms). R1's GLRT at gamma/2 (the paper's rule) and the scale guard still freeze
+    r1_level_freezes = z1 > lf if thrust else False
+    half = (armed_r1 and not lv.start1 and (g1 > ff * gam[0] or g3 > ff * gam[2] or r1_level_freezes or z3 > lf
                                             or scale_dev)) or (
         armed and not lv.start2 and (g2 > ff * gam[1] or z2 > lf or z5 > lf or theta_dev))
     uf = p.unfreeze_fraction
     low = (not (scale_dev or theta_dev) and g1 < uf * gam[0] and g2 < uf * gam[1] and g3 < uf * gam[2]
            and max(z1, z2, z3, z5) < uf)
     return Decisions(d, joint, (armed_r1 and z1 > 1.0, armed and (z2 > 1.0 or z5 > 1.0)),
-                     armed_r1 and (g1 > gam[0] or z1 > 1.0), z5 > 1.0, half, low, guards)
+                     armed_r1 and (g1 > gam[0] or z1 > 1.0), z5 > 1.0, half, low, (scale_dev, theta_dev))
