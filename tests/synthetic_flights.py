@@ -27,5 +27,7 @@ def synthetic_flight(seed: int, n: int, dt: float = 0.04) -> tuple[dict[str, np.
     s["level_start"] = np.where(np.arange(n) < n // 10, 3.0, 0.0)
     s["gps_incons"] = rng.uniform(0, 1, n)
     s["gps_incons"][::97] = np.nan
+    s["alpha"] = 0.05 + rng.normal(0, 0.01, n)
+    s["cx_imu"] = -0.04 + rng.normal(0, 0.01, n)
     assert set(_CAL_SERIES) <= set(s)
     return s, [1.0 + 0.01 * rng.normal()], []

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from groundfdi.atmosphere import G0
-from groundfdi.calibrate.airspeed import _two_parameter_fit
+from groundfdi.calibrate.airspeed_fits import _two_parameter_fit
 from groundfdi.calibrate.driver import signal_stream
 from groundfdi.calibrate.propeller import GOVERNED_SLOPE, propeller_check, shaft_speed_response
 from groundfdi.methods.thrust_observer import ThrustModel, ThrustObserver
@@ -125,12 +125,16 @@ def test_two_parameter_drag_is_fitted_to_the_imu():
         cx = -0.04 + 0.9 * al + 0.01 * rng.standard_t(3, al.size)
         runs.append({"alpha": al, "cx_imu": cx})
         armed.append(np.ones(al.size, dtype=bool))
-    c0, c1, c2, line = _two_parameter_fit(runs, armed, quadratic=False)
+    def fit(**kw):
+        return _two_parameter_fit(np.concatenate([r["cx_imu"][m] for r, m in zip(runs, armed, strict=True)]),
+                                  np.concatenate([r["alpha"][m] for r, m in zip(runs, armed, strict=True)]), **kw)
+
+    c0, c1, c2, line = fit(quadratic=False)
     assert c0 == pytest.approx(-0.04, abs=0.002) and c1 == pytest.approx(0.9, abs=0.02) and c2 == 0.0
     assert "two-parameter drag" in line
     # the climb's shape: the lift's forward component C_L sin(alpha) ~ C_L_alpha alpha^2
     for r in runs:
         r["cx_imu"] = r["cx_imu"] + 3.4 * r["alpha"] ** 2
-    c0, c1, c2, _ = _two_parameter_fit(runs, armed)
+    c0, c1, c2, _ = fit()
     assert c0 == pytest.approx(-0.04, abs=0.003) and c1 == pytest.approx(0.9, abs=0.06)
     assert c2 == pytest.approx(3.4, abs=0.25)
