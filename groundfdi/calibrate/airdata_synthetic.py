@@ -9,10 +9,11 @@ the same however the logs are mapped.
    in its normal mode); pooled and solved by ``solve_models``; ``sigma_path`` is the RMS of the
    flight-path model's residual.
 2. Replay with the fitted coefficients and no thresholds: the deviations as the pipeline forms
-   them. ``T_alpha = margin max |d_lift|`` over the armed samples in which the flight path
-   supports an AoA-vane fault (the only samples in which the AoA test can flag), at least
-   ``LIFT_Z`` RMS of d_lift over the armed samples in which the flight path does not contradict
-   the lift (the lift model's own spread, without the flaps' deviations),
+   them. ``T_alpha = margin max |d_lift|`` over the armed samples in which the flight path does
+   not contradict the lift (the lift model's own deviations, without the flaps' that the gate
+   blocks; a first version took only the samples the gate passed, and a gust on the flight path
+   of a held-out climb opened the gate on a 0.9 deg lift deviation above its 0.5 deg T), at least
+   ``LIFT_Z`` RMS of those,
    ``T_beta = margin max |d_side|`` over all armed samples (the largest fault-free deviation the
    test could have flagged, as ``fit_thresholds`` bounds T from below).
 """
@@ -65,16 +66,18 @@ def model_sums(log: Path, probe: Any) -> dict[str, np.ndarray] | None:
 
 
 def deviation_maxima(log: Path, probe: Any) -> np.ndarray | None:
-    """[max |d_lift| where the flight path supports a vane fault, max |d_side|, sum d_lift^2, n]
-    over the armed samples (the sums where the flight path does not say the configuration changed)."""
+    """[max |d_lift|, max |d_side|, sum d_lift^2, n] over the armed samples (the lift's where the
+    flight path does not say the configuration changed)."""
     got = _armed(log, probe, "d_lift")
     if got is None:
         return None
     s, ok = got
-    dl, ds, gate = s["d_lift"][ok], s["d_side"][ok], s["syn_gate"][ok] > 0
-    # the lift's own spread: not where the flight path says the configuration changed (flaps)
+    dl, ds = s["d_lift"][ok], s["d_side"][ok]
+    # the lift's own deviations: not where the flight path says the configuration changed (flaps:
+    # the baseline re-bases there and the gate blocks), everywhere else, whether the gate passed
+    # or not (a gust on the flight path can open the gate at any of them)
     fin = np.isfinite(dl) & (s["llr_path"][ok] >= -probe.pipelines["airdata"].synthetic_margin)
-    dg, ds = np.abs(dl[gate & fin]), np.abs(ds[np.isfinite(ds)])
+    dg, ds = np.abs(dl[fin]), np.abs(ds[np.isfinite(ds)])
     return np.array([dg.max() if dg.size else 0.0, ds.max() if ds.size else 0.0,
                      float(dl[fin] @ dl[fin]), float(fin.sum())])
 
@@ -107,7 +110,7 @@ def fit(logs: list[Path], probe: Any, params: AirdataParams, mapper: Mapper) -> 
     t_alpha = max(MARGIN * float(d[:, 0].max()), LIFT_Z * rms_lift)
     t_beta = max(MARGIN * float(d[:, 1].max()), 1e-4)
     lines.append(f"  synthetic thresholds ({n} samples): alpha {np.degrees(t_alpha):.2f} deg ({MARGIN:g} x the "
-                 f"largest fault-free deviation the test could flag, at least {LIFT_Z:g} x its RMS "
+                 f"largest fault-free lift deviation outside configuration changes, at least {LIFT_Z:g} x its RMS "
                  f"{np.degrees(rms_lift):.2f} deg), beta {np.degrees(t_beta):.2f} deg ({MARGIN:g} x the largest); "
                  f"flight-path spread {np.degrees(sigma_path):.2f} deg")
     values = {"pipelines.airdata.synthetic_coef": flat,
