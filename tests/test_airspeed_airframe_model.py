@@ -13,11 +13,11 @@ from groundfdi.atmosphere import G0
 from groundfdi.calibrate.airspeed_fits import _two_parameter_fit
 from groundfdi.calibrate.driver import signal_stream
 from groundfdi.calibrate.propeller import GOVERNED_SLOPE, propeller_check, shaft_speed_response
+from groundfdi.methods.synthetic_angles import flight_path_alpha
 from groundfdi.methods.thrust_observer import ThrustModel, ThrustObserver
 from groundfdi.pipelines.airspeed import AirspeedParams
 from groundfdi.pipelines.airspeed.checks import LevelState, decide
 from groundfdi.pipelines.airspeed.isolation import INCONSISTENT, Signatures, isolate
-from groundfdi.pipelines.airspeed.residuals import alpha_from_path
 from groundfdi.sim import lightplane as lp
 
 P = AirspeedParams()
@@ -25,13 +25,16 @@ GAM = (10.0, 10.0, 10.0)
 
 
 def test_alpha_from_the_flight_path():
-    """theta = gamma + alpha cos(phi): level, climbing, and climbing in a 20 deg bank."""
+    """Level and climbing wings level: alpha = theta - gamma exactly; in a 20 deg bank the exact
+    inversion (methods.synthetic_angles; checked against rotations in test_synthetic_angles) and
+    the small-angle form (theta - gamma) / cos(phi) agree to within 0.1 deg at this climb."""
     v = 30.0
     gamma = math.asin(3.0 / v)  # climbing at 3 m/s
-    assert alpha_from_path(0.05, 0.0, 0.0, v) == pytest.approx(0.05, abs=1e-12)
-    assert alpha_from_path(gamma + 0.12, 0.0, -3.0, v) == pytest.approx(0.12, abs=1e-12)
+    assert float(flight_path_alpha(0.05, 0.0, 0.0, 0.0, v)) == pytest.approx(0.05, abs=1e-12)
+    assert float(flight_path_alpha(gamma + 0.12, 0.0, 0.0, -3.0, v)) == pytest.approx(0.12, abs=1e-12)
     phi = math.radians(20.0)
-    assert alpha_from_path(gamma + 0.12 * math.cos(phi), phi, -3.0, v) == pytest.approx(0.12, abs=1e-12)
+    assert float(flight_path_alpha(gamma + 0.12 * math.cos(phi), phi, 0.0, -3.0, v)) == pytest.approx(
+        0.12, abs=math.radians(0.1))
 
 
 def test_calibrated_alpha_term_is_an_input_and_is_not_adapted():

@@ -15,6 +15,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from ...atmosphere import G0, RHO0, isa_density, tas_from_ias
+from ...methods.synthetic_angles import flight_path_alpha
 from ...methods.thrust_observer import ThrustObserver
 from ...methods.weibull_threshold import RunningRMS
 from ...methods.wind_ekf import WindEKF, WindEKFTuning, WindTriangleLS
@@ -126,12 +127,13 @@ class ResidualGenerator:
 
     def alpha(self, t: float, sig: SignalState, v: float) -> float:
         """Angle of attack for (28): the vane's when fresh, else the pitch minus the flight-path angle
-        (``alpha_from_path``; the GPS vertical speed), else 0 (the one-parameter model)."""
+        (``methods.synthetic_angles.flight_path_alpha`` with no sideslip; the GPS vertical speed; a
+        vertical gust is noise here), else 0 (the one-parameter model)."""
         val, tr = sig.value, sig.time
         if "aoa" in val and t - tr["aoa"] <= self.p.attitude_max_age_s:
             return val["aoa"]
         if "vd" in val and t - tr["vd"] <= self.p.gps_max_age_s:
-            return alpha_from_path(val["pitch"], val.get("roll", 0.0), val["vd"], v)
+            return float(flight_path_alpha(val["pitch"], val.get("roll", 0.0), 0.0, val["vd"], v))
         return 0.0
 
     def landed(self) -> None:
@@ -242,15 +244,6 @@ class ResidualGenerator:
         if n == raw.size:
             return median(raw)  # the median does not depend on the order
         return median(raw[(self._raw_pos - 1 - np.arange(n)) % raw.size])
-
-
-def alpha_from_path(pitch: float, roll: float, vd: float, v: float) -> float:
-    """Angle of attack from the attitude and the flight path [rad]: sin(theta) = cos(alpha) sin(gamma)
-    + sin(alpha) cos(phi) cos(gamma) for body axes pitched by alpha from the air path and banked by
-    phi, so alpha ~ (theta - gamma) / cos(phi), sin(gamma) = -v_d / V (still air: a vertical gust is
-    noise here). The bank's cosine is floored as the turbulence index's load factor is."""
-    gamma = math.asin(min(max(-vd / max(v, 1.0), -1.0), 1.0))
-    return (pitch - gamma) / max(math.cos(roll), LOAD_FACTOR_COS_FLOOR)
 
 
 def median(a: np.ndarray) -> float:
