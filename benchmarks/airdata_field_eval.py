@@ -43,6 +43,9 @@ from typing import Any
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from _docs import write_between_markers  # noqa: E402
 
 from groundfdi.sim import T0_UNIX  # noqa: E402
 from groundfdi.sim import lightplane as lp  # noqa: E402
@@ -357,15 +360,7 @@ def main() -> None:
 
 
 def write_doc(tables_md: str, reports: dict[str, Any]) -> None:
-    b, e = "<!-- airdata_field_eval:begin -->", "<!-- airdata_field_eval:end -->"
-    doc = DOC.read_text()
-    if b not in doc:
-        doc += f"\n{b}\n{e}\n"
-    cal = "\n\n".join(f"<details><summary>calibration report, {af}</summary>\n\n```\n{r.strip()}\n```\n\n</details>"
-                      for af, r in reports.items())
-    head, _, rest = doc.partition(b)
-    _, _, tail = rest.partition(e)
-    DOC.write_text(f"{head}{b}\n{tables_md}\n\n{cal}\n{e}{tail}")
+    write_between_markers(DOC, "airdata_field_eval", tables_md, reports, "")
 
 
 if __name__ == "__main__":

@@ -38,6 +38,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
+from _docs import write_between_markers  # noqa: E402
 from lightplane_score import CATALOGUE, FlightScore, cell, fmt_delays, score  # noqa: E402
 
 from groundfdi.sim import lightplane as lp  # noqa: E402
@@ -273,13 +274,8 @@ def main() -> None:
 
 
 def write_doc(tables_md: str, reports: dict[str, Any]) -> None:
-    b, e = "<!-- lightplane-eval:begin -->", "<!-- lightplane-eval:end -->"
-    doc = DOC.read_text() if DOC.exists() else f"# Light-aircraft evaluation of the airspeed pipeline\n\n{b}\n{e}\n"
-    cal = "\n\n".join(f"<details><summary>calibration report, {af}</summary>\n\n```\n{r.strip()}\n```\n\n</details>"
-                      for af, r in reports.items())
-    head, _, rest = doc.partition(b)
-    _, _, tail = rest.partition(e)
-    DOC.write_text(f"{head}{b}\n{tables_md}\n\n{cal}\n{e}{tail}")
+    write_between_markers(DOC, "lightplane-eval", tables_md, reports,
+                          "# Light-aircraft evaluation of the airspeed pipeline\n\n")
 
 
 if __name__ == "__main__":
