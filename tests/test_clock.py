@@ -46,6 +46,55 @@ def test_untimed_frames_of_a_burst_keep_their_place_between_the_timed_ones() -> 
     assert max(errors[50:]) > 0.5 * dt  # the cap is what bounds them (the bursts do delay them)
 
 
+def test_untimed_times_of_one_type_never_go_back_in_a_burst() -> None:
+    """10 Hz ATTITUDE (timed) and 25 Hz VFR_HUD (untimed); from 5 s on the frames arrive in
+    bursts of 90 ms sharing one receive time. Between two VFR_HUD of one burst the timed frames
+    move the offset (latency can only add, and the offset follows it slowly), so the second was
+    stamped a few microseconds before the first: the airspeed pipeline reads time going back
+    as a restart of its tests. Per type the times must not go back."""
+    c = BootClock()
+    frames = sorted([(i * 0.1, "ATTITUDE") for i in range(200)] + [(i * 0.04 + 0.001, "VFR_HUD") for i in range(500)])
+    stamps: list[float] = []
+    for t, mtype in frames:
+        recv = 1000.0 + (t if t < 5.0 else math.ceil(t / 0.09) * 0.09)
+        if mtype == "ATTITUDE":
+            assert c.timed(mtype, 100.0 + t, recv) == OK
+        else:
+            u = c.untimed(recv, mtype)
+            assert u is not None
+            stamps.append(u)
+    assert min(b - a for a, b in zip(stamps, stamps[1:], strict=False)) >= 0.0
+    sent = [100.0 + t for t, m in frames if m == "VFR_HUD"]
+    assert max(abs(u - s) for u, s in zip(stamps, sent, strict=True)) < 0.1
+
+
+def test_receive_bursts_do_not_cost_the_demo_its_pitot_clog_alarm(tmp_path: Path) -> None:
+    """The demo's Banshee (pitot frozen at 60 s) received in 90 ms bursts, as a busy monitor
+    receives it: the same alarms as received on time, at the same times (+-1 sample). With
+    time going back by microseconds in the bursts its clog was never raised."""
+    from groundfdi.monitor.demo import render_demo_aircraft
+    from groundfdi.telemetry.encode import TlogWriter
+
+    recs = render_demo_aircraft(1, 60.0)
+    t0 = recs[0][0]
+    logs = {}
+    for name, recv in (("on_time", lambda t: t), ("bursts", lambda t: math.ceil(t / 0.09) * 0.09)):
+        logs[name] = tmp_path / f"{name}.tlog"
+        with open(logs[name], "wb") as f:
+            w = TlogWriter(f)
+            for t, frame in recs:
+                w(1.7e9 + recv(t - t0), frame)
+    got = {}
+    for name, log in logs.items():
+        res = replay(log)
+        got[name] = [(e["fault"], e["time_boot_s"]) for e in res.events
+                     if e["pipeline"] == "airspeed" and e["state"] == "raised"]
+    assert got["on_time"], "the demo's clog is raised when the frames come on time"
+    assert [f for f, _ in got["bursts"]] == [f for f, _ in got["on_time"]]
+    for (_, a), (_, b) in zip(got["bursts"], got["on_time"], strict=True):
+        assert a == pytest.approx(b, abs=0.045)  # one 25 Hz airspeed sample
+
+
 def test_one_wild_timed_sample_changes_nothing() -> None:
     c = BootClock()
     for i in range(10):

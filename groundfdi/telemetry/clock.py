@@ -136,6 +136,7 @@ class BootClock:
     _back: list[_Candidate] = field(default_factory=list)  # candidates for a reboot
     _ahead: list[_Candidate] = field(default_factory=list)  # candidates for a forward jump
     _step: list[_Candidate] = field(default_factory=list)  # candidates for a receive-clock step
+    _untimed_last: dict[str, float] = field(default_factory=dict)  # untimed type -> its last time
 
     def reset(self) -> None:
         counters = self.counters
@@ -187,8 +188,21 @@ class BootClock:
         self._accept(t, recv_t, off, follow=True)
         return OK
 
-    def untimed(self, recv_t: float) -> float | None:
-        """Boot-clock time of a message without one; None when the receive clock disagrees."""
+    def untimed(self, recv_t: float, mtype: str = "") -> float | None:
+        """Boot-clock time of a message without one; None when the receive clock disagrees.
+        Per message type (``mtype``) the times never go back: the window below moves with the
+        timed messages, so a late frame can be stamped a hair before the one of its type that
+        came before it, and a pipeline reads time going back as a restart."""
+        t = self._untimed_time(recv_t)
+        if t is None or not mtype or self.offset is None:  # (no offset yet: receive time)
+            return t
+        last = self._untimed_last.get(mtype, -math.inf)
+        if t < last:
+            t = last
+        self._untimed_last[mtype] = t
+        return t
+
+    def _untimed_time(self, recv_t: float) -> float | None:
         if self.offset is None:
             return recv_t
         t = recv_t - self.offset

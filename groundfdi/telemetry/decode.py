@@ -48,7 +48,7 @@ class Decoder:
         bt = boot_time(msg)
         clock = self.clock
         if bt is None:
-            return clock.untimed(recv_t), False, OK
+            return clock.untimed(recv_t, msg.get_type()), False, OK
         verdict = clock.timed(msg.get_type(), bt, recv_t)
         return (None if verdict == DROP else bt), True, verdict
 
