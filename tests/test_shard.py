@@ -255,6 +255,8 @@ def test_rate_requests_from_a_worker_reach_the_autopilot() -> None:
     ask = AirspeedPipeline.min_rates_hz["groundspeed"] * MARGIN
     assert [w for _, w in ap.requests] == [f"interval GPS_RAW_INT {ask:.3g}", "interval VFR_HUD 10"]
     assert mon.rates is None and mon.links[0].counters.sent > 0
+    # ... and the dashboard shows the worker's request as it shows an in-process one
+    assert "rates asked (interval)" in render(mon, 200, 60)
 
 
 def test_signed_frames_are_checked_by_the_ingest_before_they_go_to_a_worker(tmp_path: Path) -> None:

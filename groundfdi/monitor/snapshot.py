@@ -65,6 +65,7 @@ class AircraftSnapshot:
     gates: dict[str, GateSnapshot]
     lost: bool = False
     worker: int = 0  # the worker process that owns it
+    request: str = ""  # the worker's rate request for it (``RateRequester.status``)
 
     def diagnosis_off(self) -> dict[str, str]:
         return {n: g.reason for n, g in self.gates.items() if g.state == OFF}
@@ -75,9 +76,9 @@ class AircraftSnapshot:
             p.stale, p.stale_reason = True, why
 
 
-def snapshot(ac: Aircraft, lost: bool, worker: int, full: bool = True) -> AircraftSnapshot:
+def snapshot(ac: Aircraft, lost: bool, worker: int, full: bool = True, request: str = "") -> AircraftSnapshot:
     """``ac`` as the dashboard needs it; ``full=False`` (headless) leaves out the signals and the
-    pipelines' state, which only the dashboard reads."""
+    pipelines' state, which only the dashboard reads; ``request``: its rate request's status."""
     lk = ac.link
     link = LinkStats(lk.messages, lk.duplicates, lk.out_of_order, lk.reboots, lk.ignored_component,
                      lk.pipeline_errors, lk.first_heard, lk.last_heard, count=dict(lk.count),
@@ -92,7 +93,7 @@ def snapshot(ac: Aircraft, lost: bool, worker: int, full: bool = True) -> Aircra
                  for p in ac.pipelines]
     return AircraftSnapshot(ac.sysid, ProfileName(ac.profile.name), ac.profile_configured, ac.mav_type,
                             ac.t if ac.t == ac.t else math.nan, link, sig, pipes,
-                            {n: GateSnapshot(g.state, g.reason) for n, g in ac.gates.items()}, lost, worker)
+                            {n: GateSnapshot(g.state, g.reason) for n, g in ac.gates.items()}, lost, worker, request)
 
 
 def _plain(v: Any) -> Any:
@@ -122,7 +123,7 @@ class MonitorView:
     lost: set[int]
     board: Any
     router: _Aircraft
-    rates: Any = None
+    rates: Any = None  # sharded, each snapshot carries its aircraft's rate request (``request``)
 
     @classmethod
     def of(cls, mon: Any) -> MonitorView:

@@ -70,8 +70,8 @@ class AircraftView:
         self.lost = ac.sysid in mon.lost or self.silent > mon.config.link_lost_s
         self.rate = sum(ac.link.rates().values()) if not self.lost else 0.0
         self.alarms = mon.board.active_for(ac.sysid)
-        rates = getattr(mon, "rates", None)
-        self.request = rates.status(ac.sysid) if rates is not None else ""
+        rates = getattr(mon, "rates", None)  # (sharded: the worker's, in the snapshot)
+        self.request = rates.status(ac.sysid) if rates is not None else getattr(ac, "request", "")
         sig = ac.sig
         self.v = sig.value
         self.t = ac.t

@@ -141,10 +141,13 @@ class ShardWorker:
         if self.rates is not None:
             self.rates.poll(now)
 
+    def _request(self, sysid: int) -> str:
+        return self.rates.status(sysid) if self.rates is not None else ""
+
     def snapshots(self, final: bool = False) -> None:
         rep = self.report
-        rep.snapshots = [snapshot(ac, ac.sysid in self.lost, self.spec.index, self.spec.full)
-                         for ac in self.router.aircraft.values()]
+        rep.snapshots = [snapshot(ac, ac.sysid in self.lost, self.spec.index, self.spec.full,
+                                  self._request(ac.sysid)) for ac in self.router.aircraft.values()]
         rep.cpu_s = time.process_time()
         rep.latency = self._latency.tobytes()
         rep.final = final
@@ -171,7 +174,7 @@ class ShardWorker:
     def _on_new(self, ac: Aircraft) -> None:
         self.created[ac.sysid] = time.time()
         set_latching(ac, self.spec.config)
-        self.report.new.append(snapshot(ac, False, self.spec.index, self.spec.full))
+        self.report.new.append(snapshot(ac, False, self.spec.index, self.spec.full, self._request(ac.sysid)))
 
     def _learnt(self) -> None:
         r, rep = self.router, self.report
