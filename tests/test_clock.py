@@ -5,6 +5,7 @@ reboots. Unit cases on ``BootClock``, then whole-log cases on the simulated pito
 from __future__ import annotations
 
 import math
+import random
 from pathlib import Path
 from typing import Any
 
@@ -68,31 +69,80 @@ def test_untimed_times_of_one_type_never_go_back_in_a_burst() -> None:
     assert max(abs(u - s) for u, s in zip(stamps, sent, strict=True)) < 0.1
 
 
-def test_receive_bursts_do_not_cost_the_demo_its_pitot_clog_alarm(tmp_path: Path) -> None:
-    """The demo's Banshee (pitot frozen at 60 s) received in 90 ms bursts, as a busy monitor
-    receives it: the same alarms as received on time, at the same times (+-1 sample). With
-    time going back by microseconds in the bursts its clog was never raised."""
+def test_untimed_frames_keep_their_senders_cadence_under_receive_jitter() -> None:
+    """Receive latency wandering over 0-90 ms (a radio, a busy receiver) from 20 s on: the 25 Hz
+    VFR_HUD are placed on their cadence within 25 ms of when they were sent (their receive time
+    is up to 90 ms late); with a fifth of them lost the error stays within the jitter."""
+    for loss, bound in ((0.0, 0.025), (0.2, 0.091)):
+        r = random.Random(1)
+        c = BootClock()
+        frames = sorted([(i * 0.1, "ATTITUDE") for i in range(1500)]
+                        + [(i * 0.04 + 0.013, "VFR_HUD") for i in range(3750)])
+        lag, prev, err, late = 0.0, 0.0, [], []
+        for t, mtype in frames:
+            if t > 20.0:
+                lag = min(0.09, max(0.0, lag + r.gauss(0.0, 0.015)))
+            recv = prev = max(prev, 1000.0 + t + lag)
+            if mtype == "ATTITUDE":
+                c.timed(mtype, 100.0 + t, recv)
+            elif r.random() >= loss:
+                u = c.untimed(recv, mtype)
+                assert u is not None
+                if t > 30.0:
+                    err.append(u - (100.0 + t))
+                    late.append(recv - 1000.0 - t)
+        assert max(late) > 0.08  # the receive times were that late
+        assert max(abs(e) for e in err) < bound, loss
+        assert abs(sum(err) / len(err)) < 0.2 * sum(late) / len(late)  # and not biased late
+
+
+def _demo_alarms(sysid: int, recv: Any, until: float, tmp_path: Path) -> list[tuple[str, float]]:
+    """A demo aircraft's flight (its first ``until`` seconds) as received at ``recv(t)`` (t:
+    seconds from its first frame), replayed: its raised warning and critical alarms (fault,
+    boot time)."""
     from groundfdi.monitor.demo import render_demo_aircraft
     from groundfdi.telemetry.encode import TlogWriter
 
-    recs = render_demo_aircraft(1, 60.0)
+    recs = render_demo_aircraft(sysid, 60.0)
     t0 = recs[0][0]
-    logs = {}
-    for name, recv in (("on_time", lambda t: t), ("bursts", lambda t: math.ceil(t / 0.09) * 0.09)):
-        logs[name] = tmp_path / f"{name}.tlog"
-        with open(logs[name], "wb") as f:
-            w = TlogWriter(f)
-            for t, frame in recs:
-                w(1.7e9 + recv(t - t0), frame)
-    got = {}
-    for name, log in logs.items():
-        res = replay(log)
-        got[name] = [(e["fault"], e["time_boot_s"]) for e in res.events
-                     if e["pipeline"] == "airspeed" and e["state"] == "raised"]
-    assert got["on_time"], "the demo's clog is raised when the frames come on time"
-    assert [f for f, _ in got["bursts"]] == [f for f, _ in got["on_time"]]
-    for (_, a), (_, b) in zip(got["bursts"], got["on_time"], strict=True):
-        assert a == pytest.approx(b, abs=0.045)  # one 25 Hz airspeed sample
+    log = tmp_path / f"sys{sysid}.tlog"
+    with open(log, "wb") as f:
+        w = TlogWriter(f)
+        for t, frame in recs:
+            if t - t0 > until:
+                break
+            w(1.7e9 + recv(t - t0), frame)
+    return [(e["fault"], e["time_boot_s"]) for e in replay(log).events
+            if e["state"] == "raised" and e["severity"] in ("warning", "critical")]
+
+
+def _wandering_latency(seed: int) -> Any:
+    r = random.Random(seed)
+    state = {"lag": 0.0, "prev": -1.0}
+
+    def recv(t: float) -> float:
+        state["lag"] = min(0.09, max(0.0, state["lag"] + r.gauss(0.0, 0.015)))
+        state["prev"] = max(state["prev"], t + state["lag"])
+        return state["prev"]
+    return recv
+
+
+@pytest.mark.parametrize(("sysid", "recv", "until", "sample_s"), [
+    (1, lambda t: math.ceil(t / 0.09) * 0.09, 110.0, 0.04),  # the Banshee's pitot clog, 90 ms bursts
+    (2, _wandering_latency(0), 68.0, 0.02),  # the air-data aircraft's +2 m/s bias, latency 0-90 ms
+])
+def test_the_demo_alarms_do_not_depend_on_when_the_frames_were_read(
+        sysid: int, recv: Any, until: float, sample_s: float, tmp_path: Path) -> None:
+    """A demo aircraft received as a busy monitor receives it: the same alarms as received on
+    time, at the same times (+-1 sample). Before: with time going back by microseconds in the
+    bursts the Banshee's clog was never raised, and with the latency's wander the air-data
+    bias was raised 3.0 s after its onset instead of 0.5 s (the kind not yet known)."""
+    on_time = _demo_alarms(sysid, lambda t: t, until, tmp_path)
+    got = _demo_alarms(sysid, recv, until, tmp_path)
+    assert on_time, "the demo's fault is raised when the frames come on time"
+    assert [f for f, _ in got] == [f for f, _ in on_time]
+    for (_, a), (_, b) in zip(got, on_time, strict=True):
+        assert a == pytest.approx(b, abs=sample_s + 0.005)
 
 
 def test_one_wild_timed_sample_changes_nothing() -> None:

@@ -35,7 +35,11 @@ to what real links do:
   with the vehicle (a step not yet confirmed, or the first messages after a silence) and the
   sample is dropped (counted), so a stepped record clock cannot put an airspeed sample hours ahead
   of the attitude. After
-  ``UNTIMED_ALONE`` untimed messages with no timed one, the untimed ones carry the clock.
+  ``UNTIMED_ALONE`` untimed messages with no timed one, the untimed ones carry the clock;
+- per message type an untimed time never goes back, and when the timed samples show receive
+  jitter (latency above the offset by more than ``JITTER_MIN_S``: a busy receiver, a radio) an
+  untimed frame is placed on its sender's cadence within what the jitter allows (``Cadence``), so
+  what the pipelines see does not depend on when the receiver got round to reading the socket.
 """
 
 from __future__ import annotations
@@ -64,6 +68,18 @@ UNTIMED_SLACK_S = 0.01
 GAP_DECAY = 0.995
 #: untimed messages in a row with no timed one: the timed stream is absent, untimed ones lead
 UNTIMED_ALONE = 50
+#: receive jitter: the timed samples' latency above the offset, a decaying maximum (per sample)
+JITTER_DECAY = 0.995
+#: ... below this (time_boot_ms is rounded to 1 ms; a quiet loopback) untimed frames keep their
+#: receive time; above it they are put on their own cadence (``Cadence``)
+JITTER_MIN_S = 0.005
+#: a message type's interval, learnt per sample with this gain; a gap longer than
+#: CADENCE_GAP intervals + CADENCE_SLACK_S starts its cadence again
+CADENCE_GAIN = 0.01
+CADENCE_GAP = 4.0
+CADENCE_SLACK_S = 0.25
+#: frames of a type in a row (no gap) before its cadence is used
+CADENCE_MIN = 10
 
 _USEC_BOOT = frozenset({"HIGHRES_IMU", "RAW_IMU", "AOA_SSA", "ALTITUDE", "VIBRATION", "ODOMETRY"})
 #: time fields that are never the boot clock (documentation, and what ``boot_time`` ignores)
@@ -123,6 +139,38 @@ class _Candidate:
 
 
 @dataclass
+class Cadence:
+    """One untimed message type's times: ``stamp`` the last time given, ``raw`` the last receive-
+    based time, ``interval`` the sender's interval between two of them."""
+
+    stamp: float
+    raw: float
+    interval: float = 0.0
+    run: int = 0  # frames since the last gap
+
+    def place(self, raw: float, jitter: float) -> float:
+        """The time of a frame whose receive-based time is ``raw``, with receive jitter ``jitter``.
+        Latency only adds, so the frame was sent in [raw - jitter, raw]; a sender keeps its
+        cadence, so it was sent one interval after the last one: the cadence's time clipped to
+        that range (which follows the earliest arrivals: the least delayed), once CADENCE_MIN
+        frames came without a gap. Never before the last time of its type."""
+        d = raw - self.raw
+        self.raw = raw
+        gap = d > CADENCE_GAP * self.interval + CADENCE_SLACK_S
+        self.run = 0 if gap else self.run + 1
+        if self.interval <= 0.0:
+            self.interval = max(d, 0.0)
+        elif not gap:
+            self.interval += CADENCE_GAIN * (d - self.interval)
+        if self.run < CADENCE_MIN or jitter < JITTER_MIN_S or self.interval <= 0.0:
+            t = raw
+        else:
+            t = min(raw, max(self.stamp + self.interval, raw - jitter))
+        self.stamp = max(t, self.stamp)
+        return self.stamp
+
+
+@dataclass
 class BootClock:
     """One aircraft's boot clock (see the module docstring)."""
 
@@ -136,7 +184,8 @@ class BootClock:
     _back: list[_Candidate] = field(default_factory=list)  # candidates for a reboot
     _ahead: list[_Candidate] = field(default_factory=list)  # candidates for a forward jump
     _step: list[_Candidate] = field(default_factory=list)  # candidates for a receive-clock step
-    _untimed_last: dict[str, float] = field(default_factory=dict)  # untimed type -> its last time
+    _cadence: dict[str, Cadence] = field(default_factory=dict)  # untimed message type -> its times
+    jitter: float = 0.0  # the timed samples' recent largest latency above the offset
 
     def reset(self) -> None:
         counters = self.counters
@@ -190,17 +239,18 @@ class BootClock:
 
     def untimed(self, recv_t: float, mtype: str = "") -> float | None:
         """Boot-clock time of a message without one; None when the receive clock disagrees.
-        Per message type (``mtype``) the times never go back: the window below moves with the
-        timed messages, so a late frame can be stamped a hair before the one of its type that
-        came before it, and a pipeline reads time going back as a restart."""
+        Per message type (``mtype``, ``Cadence``) the times never go back (the window below moves
+        with the timed messages, so a late frame could be stamped a hair before the one of its
+        type that came before it, and a pipeline reads time going back as a restart), and with
+        receive jitter they keep the sender's cadence instead of the receiver's."""
         t = self._untimed_time(recv_t)
         if t is None or not mtype or self.offset is None:  # (no offset yet: receive time)
             return t
-        last = self._untimed_last.get(mtype, -math.inf)
-        if t < last:
-            t = last
-        self._untimed_last[mtype] = t
-        return t
+        c = self._cadence.get(mtype)
+        if c is None:
+            self._cadence[mtype] = Cadence(t, t)
+            return t
+        return c.place(t, self.jitter)
 
     def _untimed_time(self, recv_t: float) -> float | None:
         if self.offset is None:
@@ -228,6 +278,7 @@ class BootClock:
             self.offset = off  # latency can only add: the smallest offset is the truest
         elif follow:
             self.offset += 0.002 * (off - self.offset)
+        self.jitter = max(off - self.offset, JITTER_DECAY * self.jitter)
         if t >= self.last_boot:
             if self.last_boot > -math.inf:
                 step = t - self.last_boot
