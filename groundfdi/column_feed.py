@@ -25,11 +25,12 @@ from __future__ import annotations
 
 import gc
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from .alarms import PipelineAlarms
 from .events import Event
 from .pipeline import Pipeline
 from .telemetry.columns import Columns
@@ -50,6 +51,9 @@ class Plan:
     fires: list[tuple[Pipeline, ...]]  # per kept position: the pipelines stepped there, in order
     exact: set[str]  # signals stored with SignalState.store (a rate gate measures them)
     next_tick: float  # the aircraft's next tick after the last sample
+    #: merged position -> (pipeline, state) to resume before stepping there (``Pipeline.quiet_steps``);
+    #: position ``len(cols)``: after the last sample
+    resume: dict[int, list[tuple[Pipeline, Any]]] = field(default_factory=dict)
 
 
 def tick_positions(t: np.ndarray, next_tick: float) -> tuple[list[int], float]:
@@ -79,15 +83,28 @@ def _split(cols: Columns) -> list[np.ndarray]:
 
 
 def plan(cols: Columns, pipelines: list[Pipeline], ticked: list[Pipeline],
-         by_trigger: dict[str, list[Pipeline]], needs: Iterable[str], next_tick: float) -> Plan:
-    """What of ``cols`` to feed, and where each pipeline steps (see the module docstring)."""
+         by_trigger: dict[str, list[Pipeline]], needs: Iterable[str], next_tick: float,
+         quiet: dict[Pipeline, PipelineAlarms] | None = None) -> Plan:
+    """What of ``cols`` to feed, and where each pipeline steps (see the module docstring); the
+    pipelines of ``quiet`` (with their alarm states) are asked which of their steps are needed
+    (``Pipeline.quiet_steps``), the others step at every sample that triggers them."""
     n = len(cols)
     pos = _split(cols)
-    where: dict[str, list[np.ndarray]] = {}  # signal -> merged positions of its valid values, per source
+    where: dict[str, list[tuple[int, int, np.ndarray]]] = {}  # signal -> (source, column, valid rows' positions)
     for j, tp in enumerate(cols.topics):
         for c, s in enumerate(tp.signals):
-            where.setdefault(s, []).append(pos[j][cols.valid[j][:, c]])
-    at = {s: np.sort(np.concatenate(v)) if len(v) > 1 else v[0] for s, v in where.items()}
+            where.setdefault(s, []).append((j, c, pos[j][cols.valid[j][:, c]]))
+    at, by_pos = {}, {}
+    for s, v in where.items():
+        cat = np.concatenate([x[2] for x in v]) if len(v) > 1 else v[0][2]
+        by_pos[s] = np.argsort(cat, kind="stable") if len(v) > 1 else None
+        at[s] = cat if by_pos[s] is None else cat[by_pos[s]]
+
+    def values(s: str) -> np.ndarray:
+        """The valid values of ``s`` in the order of ``at[s]``."""
+        v = np.concatenate([cols.topics[j].values[cols.valid[j][:, c], c] for j, c, _ in where[s]])
+        o = by_pos[s]
+        return v if o is None else v[o]
     ticks, nt = tick_positions(cols.t, next_tick) if ticked else ([], next_tick)
     tick = np.zeros(n, dtype=bool)
     tick[ticks] = True
@@ -120,9 +137,13 @@ def plan(cols: Columns, pipelines: list[Pipeline], ticked: list[Pipeline],
         if tk:
             fired += [p for p in ticked if p not in fired]
         fires.append(tuple(fired))
+    resume: dict[int, list[tuple[Pipeline, Any]]] = {}
+    if quiet:
+        steps, kind_of, fires = _quiet(cols, steps, kind_of, fires, quiet, at, values, resume)
     # what must be fed: the steps, the last value of each read signal before each step, every
     # value of a signal a rate gate measures
-    keep = step.copy()
+    keep = np.zeros(n, dtype=bool)
+    keep[steps] = True
     exact = {s for s in needs if s in at}
     for s in exact:
         keep[at[s]] = True
@@ -141,7 +162,44 @@ def plan(cols: Columns, pipelines: list[Pipeline], ticked: list[Pipeline],
     kind = np.full(n, len(fires), dtype=np.int64)  # (the last: no step)
     kind[steps] = kind_of
     table = [*fires, ()]
-    return Plan(kept.tolist(), [table[k] for k in kind[kept].tolist()], exact, nt)
+    return Plan(kept.tolist(), [table[k] for k in kind[kept].tolist()], exact, nt, resume)
+
+
+def _quiet(cols: Columns, steps: np.ndarray, kind_of: np.ndarray, fires: list[tuple[Pipeline, ...]],
+           quiet: dict[Pipeline, PipelineAlarms], at: dict[str, np.ndarray], values: Callable[[str], np.ndarray],
+           resume: dict[int, list[tuple[Pipeline, Any]]]) -> tuple[np.ndarray, np.ndarray, list[tuple[Pipeline, ...]]]:
+    """``steps`` (merged positions), their kinds and the kinds' pipelines without the steps the
+    ``quiet`` pipelines do not need; fills ``resume``."""
+    skip = np.zeros(steps.size, dtype=np.int64)  # per step: bit b set = quiet pipeline b not stepped
+    bit: dict[Pipeline, int] = {}
+    for p, alarms in quiet.items():
+        mine = np.flatnonzero(np.array([p in f for f in fires], dtype=bool)[kind_of])
+        sp = steps[mine]
+
+        def latest(s: str, sp: np.ndarray = sp) -> tuple[np.ndarray, np.ndarray]:
+            ps = at.get(s)
+            if ps is None or not ps.size:
+                return np.full(sp.size, np.nan), np.full(sp.size, -np.inf)
+            k = np.searchsorted(ps, sp, side="right") - 1
+            has = k >= 0
+            k = np.clip(k, 0, None)
+            return np.where(has, values(s)[k], np.nan), np.where(has, cols.t[ps[k]], -np.inf)
+
+        q = p.quiet_steps(cols.t[sp], latest, alarms) if sp.size else None
+        if q is None:
+            continue
+        bit[p] = b = len(bit)
+        skip[mine[~q.needed]] |= 1 << b
+        for k, state in q.resume.items():
+            resume.setdefault(int(sp[k]) if k < sp.size else len(cols), []).append((p, state))
+    if not bit:
+        return steps, kind_of, fires
+    kinds, kind_of = np.unique(kind_of * (1 << len(bit)) + skip, return_inverse=True)
+    fires = [tuple(p for p in fires[key >> len(bit)] if not (p in bit and key >> bit[p] & 1))
+             for key in kinds.tolist()]
+    stepped = np.array([bool(f) for f in fires], dtype=bool)[kind_of]
+    kinds_left, kind_of = np.unique(kind_of[stepped], return_inverse=True)
+    return steps[stepped], kind_of, [fires[k] for k in kinds_left.tolist()]
 
 
 def link_counts(cols: Columns) -> tuple[dict[str, int], dict[str, float], dict[str, float]]:
@@ -183,7 +241,11 @@ def _feed(ac: Aircraft, cols: Columns, t0: float, sink: Callable[[list[Event]], 
           progress: Callable[[int], None] | None) -> int:
     n = len(cols)
     needs = {s for g in ac.gates.values() for s in g.needs}
-    pl = plan(cols, ac.pipelines, ac._ticked, ac._by_trigger, needs, ac._next_tick)
+    # (a pipeline may skip steps only from a fresh start, with no rate gate to feed and no series to record)
+    quiet = None if ac.record_series or ac.sig.value else \
+        {p: ac.alarms[p.name] for p in ac.pipelines if not ac.gates[p.name].needs}
+    pl = plan(cols, ac.pipelines, ac._ticked, ac._by_trigger, needs, ac._next_tick, quiet)
+    resume = pl.resume
     sig = ac.sig
     value, time, source, store, rejected = sig.value, sig.time, sig.source, sig.store, sig.rejected
     step = ac._step
@@ -219,12 +281,17 @@ def _feed(ac: Aircraft, cols: Columns, t0: float, sink: Callable[[list[Event]], 
                     value[s] = vals[c]
                     time[s] = t
                     source[s] = name
+        if resume and i in resume:
+            for p, state in resume[i]:
+                p.resume(state)
         for p in fired:
             evs = step(p, t, t - t0)
             if evs and sink is not None:
                 sink(evs)
     for s in rej_sig[r:]:
         rejected[s] = rejected.get(s, 0) + 1
+    for p, state in resume.get(n, ()):
+        p.resume(state)
     link = ac.link
     counts, last, interval = link_counts(cols)
     link.messages += n

@@ -14,10 +14,30 @@ manager then raises an "inputs stale" info event and no fault alarm.
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, ClassVar
 
 from .events import Verdict
 from .signals import SignalState
+
+if TYPE_CHECKING:
+    import numpy as np
+
+    from .alarms import PipelineAlarms
+
+#: a signal's last valid value and its time at each of some step times (NaN and -inf before its first)
+Latest = Callable[[str], "tuple[np.ndarray, np.ndarray]"]
+
+
+@dataclass
+class QuietSteps:
+    """Which of a pipeline's coming steps can change what it reports (``Pipeline.quiet_steps``)."""
+
+    needed: np.ndarray  # per step: must be stepped (the others return nothing the alarm manager acts on)
+    #: step index -> the state to ``resume`` before it (the state the skipped steps before it would
+    #: have left); index ``len(needed)``: after the last step
+    resume: dict[int, Any]
 
 
 class Pipeline:
@@ -59,6 +79,17 @@ class Pipeline:
         return None
 
     def step(self, t: float, sig: SignalState) -> list[Verdict]:
+        raise NotImplementedError
+
+    def quiet_steps(self, t: np.ndarray, latest: Latest, alarms: PipelineAlarms) -> QuietSteps | None:
+        """For a log read whole (``column_feed``), with the pipeline and ``alarms`` as they are now:
+        of the steps it will take at times ``t``, the ones whose verdicts change no alarm state and
+        whose own state the next needed step can ``resume``; ``latest(signal)`` gives what the
+        signal table will hold at each. None (the default): every step is needed."""
+        return None
+
+    def resume(self, state: Any) -> None:
+        """Take the state ``quiet_steps`` worked out for the steps it skipped."""
         raise NotImplementedError
 
     def reset(self) -> None:

@@ -23,13 +23,37 @@ from collections import deque
 from dataclasses import dataclass
 from typing import Any
 
-from ..alarms import AlarmPolicy
+import numpy as np
+
+from ..alarms import AlarmPolicy, PipelineAlarms
 from ..events import Verdict
-from ..pipeline import Pipeline, pipeline_class, register
+from ..pipeline import Latest, Pipeline, QuietSteps, pipeline_class, register
 from ..schema import param
 from ..signals import SignalState
 
 FROZEN_FAULT = {"airspeed": "airspeed_sensor", "aoa": "aoa_sensor", "ssa": "sideslip_sensor"}
+#: the missing and out-of-range checks run once this long after the last; one this far behind restarts
+FULL_CHECK_S = 1.0
+FULL_CHECK_BACK_S = 2.0
+Ref = tuple[float, float]  # (value, since)
+
+
+def full_check_due(t: float, due: float) -> bool:
+    """Whether the once-a-second checks run at ``t`` (due at ``due``; far ahead of it: a clock step)."""
+    return t >= due or t < due - FULL_CHECK_BACK_S
+
+
+def in_flight(gs_age: Any, gs: Any, missing_after_s: float, flight_speed: float) -> Any:
+    """A fresh ground speed above the flight speed (floats or arrays; a NaN speed is not in flight)."""
+    return (gs_age < missing_after_s) & (gs > flight_speed)
+
+
+def frozen_update(ref: Ref | None, v: float, t: float, flying: bool, tolerance: float) -> tuple[Ref, float]:
+    """One sample of a frozen check: the reference (value, since) after it and how long the signal
+    has stayed within ``tolerance`` of it; a change, or not flying, starts again from the sample."""
+    if ref is None or abs(v - ref[0]) > tolerance or not flying:
+        return (v, t), 0.0
+    return ref, t - ref[1]
 
 
 @dataclass
@@ -88,25 +112,21 @@ class HealthPipeline(Pipeline):
         out: list[Verdict] = []
         if self._t0 is None:
             self._t0 = t
-        if t >= self._next_full or t < self._next_full - 2.0:  # (far ahead: a clock step)
-            self._next_full = t + 1.0
+        if full_check_due(t, self._next_full):
+            self._next_full = t + FULL_CHECK_S
             self._missing(t, sig, out)
             self._out_of_range(t, sig, out)
         # frozen, in flight only
-        gs_age = sig.age("groundspeed", t)
-        flying = gs_age < p.missing_after_s and sig.value["groundspeed"] > self._flight_speed
+        flying = bool(in_flight(sig.age("groundspeed", t), sig.value.get("groundspeed", math.nan),
+                                p.missing_after_s, self._flight_speed))
         self.series["in_flight"] = 1.0 if flying else 0.0
         for name in p.frozen_signals:
             v = sig.value.get(name)
             if v is None or sig.age(name, t) > p.missing_after_s:
                 self._frozen_ref.pop(name, None)
                 continue
-            ref = self._frozen_ref.get(name)
-            if ref is None or abs(v - ref[0]) > p.frozen_tolerance or not flying:
-                self._frozen_ref[name] = (v, t)
-                frozen_for = 0.0
-            else:
-                frozen_for = t - ref[1]
+            self._frozen_ref[name], frozen_for = frozen_update(self._frozen_ref.get(name), v, t, flying,
+                                                               p.frozen_tolerance)
             fault, key = self._frozen_names[name]
             self.series[key] = frozen_for
             frozen = frozen_for >= p.frozen_after_s
@@ -117,6 +137,65 @@ class HealthPipeline(Pipeline):
                 short=f"{name} FROZEN {v:.1f}" if frozen else "",
                 estimate={"kind": "frozen", "value": v}, evidence={"frozen_s": frozen_for}))
         return out
+
+    def quiet_steps(self, t: np.ndarray, latest: Latest, alarms: PipelineAlarms) -> QuietSteps | None:
+        """From a fresh start: needed are the first step, the once-a-second checks, each frozen
+        signal's first verdict, its active verdicts and, after them, every verdict until the alarm
+        manager can have cleared the alarm (``clear_after_s`` of inactive ones). The other steps
+        say "not frozen" to an alarm that is not raised and pending nothing: the frozen references
+        they leave (``frozen_update`` on ``latest``) are resumed before the next needed step."""
+        p: HealthParams = self.params
+        n = int(t.size)
+        if self._t0 is not None or self._frozen_ref or alarms.states or not n:
+            return None
+        needed = np.zeros(n, dtype=bool)
+        tl = t.tolist()
+        due = -math.inf
+        for k, x in enumerate(tl):
+            if full_check_due(x, due):
+                due = x + FULL_CHECK_S
+                needed[k] = True
+        needed[0] = True
+        gs, gs_t = latest("groundspeed")
+        with np.errstate(invalid="ignore"):
+            flying = in_flight(t - gs_t, gs, p.missing_after_s, self._flight_speed).tolist()
+        after, tol, clear = p.frozen_after_s, p.frozen_tolerance, alarms.clear_after_s
+        chains = []  # per frozen signal: per step, the reference after it, and its series value after it
+        for name in p.frozen_signals:
+            v, tv = latest(name)
+            fresh = (t - tv <= p.missing_after_s).tolist()
+            refs: list[Ref | None] = [None] * n
+            shown: list[float | None] = [None] * n
+            ref: Ref | None = None
+            last: float | None = None
+            first, hot, since = True, False, math.nan
+            for k, (x, val, ok, fl) in enumerate(zip(tl, v.tolist(), fresh, flying, strict=True)):
+                if ok:
+                    ref, last = frozen_update(ref, val, x, fl, tol)
+                    if last >= after:  # active: raised now or later
+                        needed[k], hot, since = True, True, math.nan
+                    elif hot or first:  # inactive: the alarm may clear (or its state is created) here
+                        needed[k], first = True, False
+                        if since != since:
+                            since = x
+                        elif x - since >= clear:
+                            hot = False
+                else:
+                    ref = None
+                refs[k], shown[k] = ref, last
+            chains.append((name, self._frozen_names[name][1], refs, shown))
+        resume = {}
+        for k in [*np.flatnonzero(~needed[:-1] & needed[1:]).tolist(), *([n - 1] if not needed[-1] else [])]:
+            frozen = {name: r for name, _, refs, _ in chains if (r := refs[k]) is not None}
+            series = {"in_flight": 1.0 if flying[k] else 0.0}
+            series.update({key: s for _, key, _, shown in chains if (s := shown[k]) is not None})
+            resume[k + 1] = (frozen, series)
+        return QuietSteps(needed, resume)
+
+    def resume(self, state: tuple[dict[str, Ref], dict[str, float]]) -> None:
+        frozen, series = state
+        self._frozen_ref = dict(frozen)
+        self.series.update(series)
 
     def _missing(self, t: float, sig: SignalState, out: list[Verdict]) -> None:
         """A required signal older than missing_after_s (grace of 10 s after start for one
