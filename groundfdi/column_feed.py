@@ -32,7 +32,7 @@ import numpy as np
 
 from .alarms import PipelineAlarms
 from .events import Event
-from .pipeline import Pipeline
+from .pipeline import Pipeline, due_positions
 from .telemetry.columns import Columns
 
 if TYPE_CHECKING:
@@ -59,22 +59,7 @@ class Plan:
 def tick_positions(t: np.ndarray, next_tick: float) -> tuple[list[int], float]:
     """Merged positions at which the aircraft's tick falls due (``Aircraft._apply``: at a sample at or
     after the due time, or far before it: a clock step), and the due time after the last."""
-    out = []
-    nt = next_tick
-    if t.size and nt - TICK_BACK_S <= t[0] and (t.size < 2 or bool(np.all(np.diff(t) >= 0))):
-        # time never goes back: each tick is the first sample at or after the due time
-        i = int(np.searchsorted(t, nt, side="left"))
-        while i < t.size:
-            out.append(i)
-            nt = float(t[i]) + TICK_S
-            i = int(np.searchsorted(t, nt, side="left"))
-        return out, nt
-    back = TICK_BACK_S
-    for i, x in enumerate(t.tolist()):
-        if x >= nt or x < nt - back:
-            nt = x + TICK_S
-            out.append(i)
-    return out, nt
+    return due_positions(t, next_tick, TICK_S, TICK_BACK_S)
 
 
 def _split(cols: Columns) -> list[np.ndarray]:
@@ -260,11 +245,11 @@ def _feed(ac: Aircraft, cols: Columns, t0: float, sink: Callable[[list[Event]], 
         oks = [None] * rows.size if ok.all() else ok.tolist()  # None: every value of the row valid
         for q, v, o in zip(sel.tolist(), tp.values[rows].tolist(), oks, strict=True):
             data[q] = (j, v, o)
-    names, tl = cols.names, cols.t.tolist()
+    names = cols.names
     rej_at, rej_sig = cols.rejected_at.tolist(), cols.rejected_sig
     r, nr = 0, len(rej_at)
     tell = PROGRESS_EVERY if progress is not None else n
-    for i, (j, vals, ok), fired in zip(pl.kept, data, pl.fires, strict=True):
+    for i, t, (j, vals, ok), fired in zip(pl.kept, cols.t[kept].tolist(), data, pl.fires, strict=True):
         if i >= tell and progress is not None:
             progress(i)
             tell = i + PROGRESS_EVERY
@@ -272,7 +257,7 @@ def _feed(ac: Aircraft, cols: Columns, t0: float, sink: Callable[[list[Event]], 
             s = rej_sig[r]
             rejected[s] = rejected.get(s, 0) + 1
             r += 1
-        t, name = tl[i], names[j]
+        name = names[j]
         for c, s, exact in spec[j]:
             if ok is None or ok[c]:
                 if exact:
@@ -301,8 +286,8 @@ def _feed(ac: Aircraft, cols: Columns, t0: float, sink: Callable[[list[Event]], 
     link.interval.update(interval)
     link.out_of_order += cols.out_of_order
     if link.first_heard != link.first_heard:
-        link.first_heard = tl[0]
-    link.last_heard = ac.t = tl[-1]
-    ac.t_rel = tl[-1] - t0
+        link.first_heard = float(cols.t[0])
+    link.last_heard = ac.t = float(cols.t[-1])
+    ac.t_rel = ac.t - t0
     ac._next_tick = pl.next_tick
     return len(pl.kept)

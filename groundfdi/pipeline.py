@@ -18,16 +18,38 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar
 
+import numpy as np
+
 from .events import Verdict
 from .signals import SignalState
 
 if TYPE_CHECKING:
-    import numpy as np
-
     from .alarms import PipelineAlarms
 
+
+def due_positions(t: np.ndarray, due: float, every_s: float, back_s: float) -> tuple[list[int], float]:
+    """Of times ``t`` (a stream's samples), the positions at which a periodic task runs: at a sample at
+    or after its due time ``due`` (or more than ``back_s`` before it: a clock step), due again
+    ``every_s`` later; and the due time after the last."""
+    out = []
+    if t.size and due - back_s <= t[0] and (t.size < 2 or bool((t[1:] >= t[:-1]).all())):
+        # time never goes back: each one is the first sample at or after the due time
+        find, n = t.searchsorted, int(t.size)
+        i = int(find(due))
+        while i < n:
+            out.append(i)
+            due = float(t[i]) + every_s
+            i = int(find(due))
+        return out, due
+    for i, x in enumerate(t.tolist()):
+        if x >= due or x < due - back_s:
+            due = x + every_s
+            out.append(i)
+    return out, due
+
+
 #: a signal's last valid value and its time at each of some step times (NaN and -inf before its first)
-Latest = Callable[[str], "tuple[np.ndarray, np.ndarray]"]
+Latest = Callable[[str], tuple[np.ndarray, np.ndarray]]
 
 
 @dataclass

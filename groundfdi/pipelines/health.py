@@ -27,7 +27,7 @@ import numpy as np
 
 from ..alarms import AlarmPolicy, PipelineAlarms
 from ..events import Verdict
-from ..pipeline import Latest, Pipeline, QuietSteps, pipeline_class, register
+from ..pipeline import Latest, Pipeline, QuietSteps, due_positions, pipeline_class, register
 from ..schema import param
 from ..signals import SignalState
 
@@ -54,6 +54,38 @@ def frozen_update(ref: Ref | None, v: float, t: float, flying: bool, tolerance: 
     if ref is None or abs(v - ref[0]) > tolerance or not flying:
         return (v, t), 0.0
     return ref, t - ref[1]
+
+
+def frozen_references(t: np.ndarray, v: np.ndarray, ok: np.ndarray, flying: np.ndarray,
+                      tolerance: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``frozen_update`` over a stream from no reference: per sample, the reference (value, since)
+    after it and the time frozen (NaN where ``ok`` is False: no value, the reference dropped).
+
+    Each sample restarts from itself where the one before did and it differs from that one by more
+    than ``tolerance`` (or is not in flight): on whole arrays; only the stretches where one stays
+    within the tolerance of the one before go through ``frozen_update`` sample by sample."""
+    n = t.size
+    ref_v, ref_t = np.where(ok, v, np.nan), np.where(ok, t, np.nan)
+    frozen_for = np.where(ok, 0.0, np.nan)
+    prev_ok = np.concatenate(([False], ok[:-1]))
+    with np.errstate(invalid="ignore"):
+        close = ok & prev_ok & flying & ~(np.abs(np.diff(v, prepend=np.nan)) > tolerance)
+    okl, vl, tl, fl = ok.tolist(), v.tolist(), t.tolist(), flying.tolist()
+    end = 0
+    for c in np.flatnonzero(close).tolist():
+        if c < end:
+            continue
+        ref: Ref | None = (vl[c - 1], tl[c - 1])  # (the sample before restarted from itself)
+        m = c
+        while m < n and okl[m]:
+            new, f = frozen_update(ref, vl[m], tl[m], fl[m], tolerance)
+            ref_v[m], ref_t[m], frozen_for[m] = new[0], new[1], f
+            restarted, ref = new is not ref, new
+            m += 1
+            if restarted and not (m < n and close[m]):
+                break
+        end = m
+    return ref_v, ref_t, frozen_for
 
 
 @dataclass
@@ -140,57 +172,50 @@ class HealthPipeline(Pipeline):
 
     def quiet_steps(self, t: np.ndarray, latest: Latest, alarms: PipelineAlarms) -> QuietSteps | None:
         """From a fresh start: needed are the first step, the once-a-second checks, each frozen
-        signal's first verdict, its active verdicts and, after them, every verdict until the alarm
-        manager can have cleared the alarm (``clear_after_s`` of inactive ones). The other steps
-        say "not frozen" to an alarm that is not raised and pending nothing: the frozen references
-        they leave (``frozen_update`` on ``latest``) are resumed before the next needed step."""
+        signal's first verdict, its active verdicts and, after each run of them, every step until the
+        alarm manager can have cleared the alarm (``clear_after_s`` of inactive verdicts). The other
+        steps say "not frozen" to an alarm that is not raised and pending nothing; the frozen
+        references they leave (``frozen_references``) are resumed before the next needed step."""
         p: HealthParams = self.params
         n = int(t.size)
         if self._t0 is not None or self._frozen_ref or alarms.states or not n:
             return None
         needed = np.zeros(n, dtype=bool)
-        tl = t.tolist()
-        due = -math.inf
-        for k, x in enumerate(tl):
-            if full_check_due(x, due):
-                due = x + FULL_CHECK_S
-                needed[k] = True
+        needed[due_positions(t, -math.inf, FULL_CHECK_S, FULL_CHECK_BACK_S)[0]] = True
         needed[0] = True
         gs, gs_t = latest("groundspeed")
         with np.errstate(invalid="ignore"):
-            flying = in_flight(t - gs_t, gs, p.missing_after_s, self._flight_speed).tolist()
-        after, tol, clear = p.frozen_after_s, p.frozen_tolerance, alarms.clear_after_s
-        chains = []  # per frozen signal: per step, the reference after it, and its series value after it
+            flying = in_flight(t - gs_t, gs, p.missing_after_s, self._flight_speed)
+        chains = []
         for name in p.frozen_signals:
             v, tv = latest(name)
-            fresh = (t - tv <= p.missing_after_s).tolist()
-            refs: list[Ref | None] = [None] * n
-            shown: list[float | None] = [None] * n
-            ref: Ref | None = None
-            last: float | None = None
-            first, hot, since = True, False, math.nan
-            for k, (x, val, ok, fl) in enumerate(zip(tl, v.tolist(), fresh, flying, strict=True)):
-                if ok:
-                    ref, last = frozen_update(ref, val, x, fl, tol)
-                    if last >= after:  # active: raised now or later
-                        needed[k], hot, since = True, True, math.nan
-                    elif hot or first:  # inactive: the alarm may clear (or its state is created) here
-                        needed[k], first = True, False
-                        if since != since:
-                            since = x
-                        elif x - since >= clear:
-                            hot = False
-                else:
-                    ref = None
-                refs[k], shown[k] = ref, last
-            chains.append((name, self._frozen_names[name][1], refs, shown))
-        resume = {}
-        for k in [*np.flatnonzero(~needed[:-1] & needed[1:]).tolist(), *([n - 1] if not needed[-1] else [])]:
-            frozen = {name: r for name, _, refs, _ in chains if (r := refs[k]) is not None}
-            series = {"in_flight": 1.0 if flying[k] else 0.0}
-            series.update({key: s for _, key, _, shown in chains if (s := shown[k]) is not None})
-            resume[k + 1] = (frozen, series)
-        return QuietSteps(needed, resume)
+            ok = t - tv <= p.missing_after_s  # a verdict (else the reference is dropped)
+            ref_v, ref_t, frozen_for = frozen_references(t, v, ok, flying, p.frozen_tolerance)
+            verdicts = np.flatnonzero(ok)
+            if not verdicts.size:
+                continue
+            needed[verdicts[0]] = True
+            active = frozen_for[verdicts] >= p.frozen_after_s
+            needed[verdicts[active]] = True
+            # after each run of active verdicts: every step until the clear hysteresis has run out
+            for q in np.flatnonzero(active[:-1] & ~active[1:]).tolist():
+                first = verdicts[q + 1]
+                late = np.flatnonzero(t[verdicts[q + 1:]] - t[first] >= alarms.clear_after_s)
+                needed[first:verdicts[q + 1 + late[0]] + 1 if late.size else n] = True
+            shown = np.maximum.accumulate(np.where(ok, np.arange(n), -1))  # the step whose frozen_for shows
+            chains.append((name, self._frozen_names[name][1], ref_v, ref_t, frozen_for, shown))
+        # the state after each last skipped step before a needed one (and after the last step)
+        ks = np.flatnonzero(np.concatenate((~needed[:-1] & needed[1:], [not needed[-1]])))
+        frozen: list[dict[str, Ref]] = [{} for _ in range(ks.size)]
+        series = [{"in_flight": f} for f in np.where(flying[ks], 1.0, 0.0).tolist()]
+        for name, key, rv, rt, ff, sh in chains:
+            for d, a, b in zip(frozen, rv[ks].tolist(), rt[ks].tolist(), strict=True):
+                if a == a:
+                    d[name] = (a, b)
+            for d, i in zip(series, sh[ks].tolist(), strict=True):
+                if i >= 0:
+                    d[key] = float(ff[i])
+        return QuietSteps(needed, dict(zip((ks + 1).tolist(), zip(frozen, series, strict=True), strict=True)))
 
     def resume(self, state: tuple[dict[str, Ref], dict[str, float]]) -> None:
         frozen, series = state
