@@ -182,3 +182,30 @@ def test_quiet_steps_and_resume_are_stepping_every_time(seed):
     assert fast == ref
     assert any(e.fault == "airspeed_sensor" and e.state == "raised" for e in ref[0])
     assert any(e.fault == "airspeed_sensor" and e.state == "cleared" for e in ref[0])
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_frozen_references_on_whole_arrays_are_frozen_update_sample_by_sample(seed):
+    """Values creeping by less than the tolerance, then back within it of the reference but not of
+    the sample before; gaps (no value) and stretches on the ground."""
+    from groundfdi.pipelines.health import frozen_references, frozen_update
+
+    rng = np.random.default_rng(seed)
+    n, tol = 4000, 0.1
+    t = np.cumsum(rng.uniform(0.01, 0.05, n))
+    v = np.cumsum(rng.choice([0.0, 0.06, -0.06, 0.15, -0.3], n, p=[0.4, 0.2, 0.2, 0.1, 0.1]))
+    ok = rng.random(n) < 0.97
+    flying = rng.random(n) < 0.98
+    ref_v, ref_t, frozen_for = frozen_references(t, np.where(ok, v, np.nan), ok, flying, tol)
+    ref = None
+    kept = 0
+    for k in range(n):
+        if not ok[k]:
+            ref = None
+            assert np.isnan(ref_v[k]) and np.isnan(frozen_for[k])
+            continue
+        new, f = frozen_update(ref, float(v[k]), float(t[k]), bool(flying[k]), tol)
+        kept += new is ref
+        ref = new
+        assert (ref_v[k], ref_t[k], frozen_for[k]) == (ref[0], ref[1], f), k
+    assert kept > 0.2 * n  # (the stretches within the tolerance were there)
