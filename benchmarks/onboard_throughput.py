@@ -8,7 +8,10 @@ boot clock running on, to ``--minutes``) as a DataFlash and a ULog file, then ti
 ``--repeat``:
 
 - baseline: DataFlash ``DFReader_binary(path)`` and ``recv_msg()`` to the end; ULog
-  ``pyulog.ULog(path)`` (pyulog parses the whole file into arrays);
+  ``pyulog.ULog(path, topics)`` with the topics groundfdi's table maps (``message_name_filter_list``:
+  what groundfdi's reader asks pyulog for, and the parse a user reading the same data would do: the
+  goal's baseline), and ``pyulog.ULog(path)`` (every topic; on these simulated files the same
+  topics, on a real PX4 log many more);
 - groundfdi, health only: ``replay(path, airframe=<the engine profile with only health>)``:
   reading, the mapping table, decimation, the aircraft's bookkeeping, health and alarms;
 - groundfdi, full profile: ``replay(path, airframe="banshee")`` (health and airspeed).
@@ -17,7 +20,8 @@ boot clock running on, to ``--minutes``) as a DataFlash and a ULog file, then ti
 -x -C DIR``), in a subprocess with ``PYTHONPATH=DIR``, best of ``--repeat`` too: before and after in
 the same run, on the same files.
 
-Goal: the health-only replay within 1.5x of the bare parse.
+Goal: the health-only replay within 1.5x of the bare parse, in CPU time (``time.process_time``: the
+machine is shared; wall times beside it). The full profile's replays are timed once for CPU.
 """
 
 from __future__ import annotations
@@ -56,6 +60,15 @@ def dfreader_parse(path: Path) -> int:
 
 
 def pyulog_parse(path: Path) -> int:
+    """The mapped topics (as groundfdi's reader reads them)."""
+    from pyulog import ULog
+
+    from groundfdi.telemetry.ulog import COMPUTED, TABLE
+
+    return sum(len(d.data["timestamp"]) for d in ULog(str(path), sorted(set(TABLE) | set(COMPUTED))).data_list)
+
+
+def pyulog_parse_all(path: Path) -> int:
     from pyulog import ULog
 
     return sum(len(d.data["timestamp"]) for d in ULog(str(path)).data_list)
@@ -69,7 +82,7 @@ log, prof, n = sys.argv[1], sys.argv[2], int(sys.argv[3])
 out = {}
 for key, af in (("health", prof), ("full", "banshee")):
     best = cpu = float("inf")
-    for _ in range(n):
+    for _ in range(n if key == "health" else 1):
         t0, c0 = time.perf_counter(), time.process_time()
         r = replay(log, airframe=af)
         best, cpu = min(best, time.perf_counter() - t0), min(cpu, time.process_time() - c0)
@@ -135,35 +148,42 @@ def main() -> None:
         tl = long_tlog(tmp, a.minutes)
         prof = str(health_profile(tmp))
         for kind, suf, parse, what in (("dataflash", ".bin", dfreader_parse, "DFReader recv_msg to the end"),
-                                       ("ulog", ".ulg", pyulog_parse, "pyulog.ULog(path)")):
+                                       ("ulog", ".ulg", pyulog_parse, "pyulog.ULog(path, mapped topics)")):
             log = tlog_to_onboard(tl, tmp / f"long{suf}", kind, 1)
             t_base, n = best_of(a.repeat, lambda log=log, parse=parse: parse(log))
             t_health, res = best_of(a.repeat, lambda log=log: replay(log, airframe=prof))
             t_full, res_full = best_of(a.repeat, lambda log=log: replay(log, airframe="banshee"))
             c_base = cpu_best_of(a.repeat, lambda log=log, parse=parse: parse(log))
             c_health = cpu_best_of(a.repeat, lambda log=log: replay(log, airframe=prof))
+            c_full = cpu_best_of(1, lambda log=log: replay(log, airframe="banshee"))
             dur = res.report["duration_s"]
-            ratios[kind] = t_health / t_base
+            ratios[kind] = c_health / c_base
             fed = res.report["read_stats"].get("consumed", res.report["messages"])
-            per_sample = t_health / max(1, res.report["messages"]) * 1e6
+            per_sample = c_health / max(1, res.report["messages"]) * 1e6
             alarms = sum(1 for e in res_full.events if e["state"] == "raised" and e["severity"] != "info")
             lines += [
                 f"- {kind} ({suf}): {dur / 60:.0f} min, {n} records, {log.stat().st_size / 1e6:.1f} MB; "
-                f"bare parse ({what}) {t_base:.2f} s",
+                f"bare parse ({what}) {t_base:.2f} s, CPU {c_base:.2f} s",
                 f"  - replay, health only: {t_health:.2f} s, {dur / t_health:.0f}x real time, "
-                f"**{t_health / t_base:.2f}x the parse** (goal <= 1.5); CPU time {c_health:.2f} s against "
-                f"{c_base:.2f} s, **{c_health / c_base:.2f}x**",
+                f"{t_health / t_base:.2f}x the parse; CPU time {c_health:.2f} s, **{c_health / c_base:.2f}x the "
+                "parse's** (goal <= 1.5)",
                 f"  - replay, full profile (health + airspeed): {t_full:.2f} s, {dur / t_full:.0f}x real time, "
-                f"{t_full / t_base:.2f}x the parse; alarms: {alarms}",
+                f"{t_full / t_base:.2f}x the parse; CPU {c_full:.2f} s = {c_full / c_base:.2f}x; alarms: {alarms}",
                 f"  - health only: {res.report['messages']} samples after thinning, {fed} of them fed to the "
-                f"aircraft (what a pipeline reads); {per_sample:.1f} µs a sample, reading included",
+                f"aircraft (what a step reads); {per_sample:.1f} µs CPU a sample, reading included",
             ]
+            if kind == "ulog":
+                t_all, _ = best_of(a.repeat, lambda log=log: pyulog_parse_all(log))
+                c_all = cpu_best_of(a.repeat, lambda log=log: pyulog_parse_all(log))
+                lines.append(f"  - against pyulog.ULog(path) (every topic: here the same ones): {t_all:.2f} s, "
+                             f"CPU {c_all:.2f} s; health only {c_health / c_all:.2f}x it (CPU), full profile "
+                             f"{c_full / c_all:.2f}x")
             if a.before is not None:
                 b = before_times(a.before, log, prof, a.repeat)
-                lines.append(f"  - before (`{a.before.name}`, same files, same run): health only {b['health']:.2f} s "
-                             f"= {b['health'] / t_base:.2f}x the parse (CPU {b['health_cpu'] / c_base:.2f}x), "
-                             f"full profile {b['full']:.2f} s = {b['full'] / t_base:.2f}x")
-    lines.append(f"- health-only replay: {ratios['dataflash']:.2f}x DFReader's parse, {ratios['ulog']:.2f}x "
+                lines.append(f"  - before (`{a.before.name}`, same files, same run): health only {b['health']:.2f} s, "
+                             f"CPU {b['health_cpu']:.2f} s = **{b['health_cpu'] / c_base:.2f}x the parse's**; full "
+                             f"profile {b['full']:.2f} s, CPU {b['full_cpu']:.2f} s = {b['full_cpu'] / c_base:.2f}x")
+    lines.append(f"- health-only replay, CPU: {ratios['dataflash']:.2f}x DFReader's parse, {ratios['ulog']:.2f}x "
                  "pyulog's (pyulog parses each topic into arrays at once; DFReader builds one object per record, "
                  "which groundfdi's DataFlash reader skips: it unpacks the mapped messages from DFReader's index)")
     lines.append(f"- machine: {platform.processor() or platform.machine()}, Python {platform.python_version()}, "
