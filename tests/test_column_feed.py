@@ -221,3 +221,38 @@ def test_progress_is_reported_while_feeding(tmp_path):
     n = res.report["messages"]
     assert n > 16384 and len(calls) >= 2 and calls == sorted(calls) and calls[-1] == n
     assert 0 < res.report["read_stats"]["consumed"] < n
+
+
+@pytest.mark.parametrize("kind", ["dataflash", "ulog"])
+def test_calibration_records_from_the_columns_what_sample_by_sample_gives(flights, kind):
+    """``calibrate``'s driver on an onboard log (``record_log``: ``handle_columns`` and
+    ``Columns.updates``) against every sample through ``handle_samples``, the stored values of the
+    asked signals collected after each."""
+    from groundfdi.calibrate.driver import record_log, signal_stream
+    from groundfdi.router import Router
+
+    profile, files = flights["banshee_step"]
+    prof = load_profile(profile)
+    wanted = ("airspeed", "pitch", "groundspeed", "az")
+    got = record_log(files[kind], prof, wanted)
+    router = Router(airframe=prof.name, record_series=True)
+    ac = router.aircraft_for(1, "FIXED_WING", "")
+    log = open_onboard(files[kind], kind, lambda _l: (ac.profile.telemetry, ac.design_rates()))
+    seen: dict[str, tuple[list[float], list[float]]] = {}
+    for t, src, updates in log.samples:
+        ac.handle_samples(src, t, updates, t - log.start_s)
+        for n in wanted:
+            tn = ac.sig.time.get(n)
+            if tn is not None and (n not in seen or seen[n][0][-1] != tn):
+                seen.setdefault(n, ([], []))[0].append(tn)
+                seen[n][1].append(ac.sig.value[n])
+    ref_series = ac.series_arrays()
+    ref = signal_stream({k: (np.asarray(a), np.asarray(b)) for k, (a, b) in seen.items()})
+    assert len(got.signals) == 1 and got.signals[0][1] == ref[1] == sorted(wanted)
+    for k in (0, 2, 3):  # times, signal index, values
+        assert got.signals[0][k].size > 500 and np.array_equal(got.signals[0][k], ref[k], equal_nan=True), k
+    assert got.series.keys() == ref_series.keys()
+    for pipe in ref_series:
+        assert ref_series[pipe]["t"].size > 100
+        for k in ref_series[pipe]:
+            assert np.array_equal(got.series[pipe][k], ref_series[pipe][k], equal_nan=True), (pipe, k)

@@ -125,5 +125,6 @@ def _times(log: Path) -> Iterator[float]:
         for t, _m in read_tlog(log, ReadStats()):
             yield t
         return
-    for t, _src, _u in open_onboard(log, kind, lambda _log: (TelemetryMap(), {})).samples:
-        yield t
+    cols = open_onboard(log, kind, lambda _log: (TelemetryMap(), {})).columns
+    if cols is not None:
+        yield from cols.t.tolist()

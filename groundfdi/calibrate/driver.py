@@ -51,7 +51,7 @@ def record_log(path: str | Path, profile: Profile, signals: Iterable[str] = (),
     """Replay ``path`` as ``groundfdi replay`` does (Router and Aircraft: de-duplication,
     out-of-order drop, reboots, range rejection, component filter) with ``profile`` (in memory:
     a calibration's parameters need no file) for the first aircraft heard, or ``sysid``. An
-    onboard log (.bin, .ulg: ``telemetry.onboard``) goes through ``Aircraft.handle_samples``."""
+    onboard log (.bin, .ulg: ``telemetry.onboard``) goes through ``Aircraft.handle_columns``."""
     from ..router import Router
     from ..telemetry.onboard import sniff
     from ..telemetry.tlog import read_source
@@ -78,7 +78,8 @@ def record_log(path: str | Path, profile: Profile, signals: Iterable[str] = (),
     kind = sniff(path)
     ac = None
     if kind is not None:
-        ac = _record_onboard(path, kind, router, sysid, collect if wanted else None)
+        ac, updates = _record_onboard(path, kind, router, sysid, wanted)
+        segments = [{k: (t.tolist(), v.tolist()) for k, (t, v) in updates.items()}]
     else:
         first: float | None = None
         for recv_t, msg in read_source(path):
@@ -98,8 +99,10 @@ def record_log(path: str | Path, profile: Profile, signals: Iterable[str] = (),
     return Recording(ac.sysid, ac.series_arrays(), streams)
 
 
-def _record_onboard(path: str | Path, kind: str, router: Any, sysid: int | None, collect: Any) -> Any:
-    """The aircraft of an onboard log, its samples replayed (``collect(ac)`` after each)."""
+def _record_onboard(path: str | Path, kind: str, router: Any, sysid: int | None,
+                    wanted: tuple[str, ...]) -> tuple[Any, dict[str, tuple[np.ndarray, np.ndarray]]]:
+    """The aircraft of an onboard log, its columns replayed (``Aircraft.handle_columns``: the same
+    series as sample by sample), and the updates of the ``wanted`` signals (``Columns.updates``)."""
     from ..telemetry.onboard import open_onboard
 
     box: list[Any] = []
@@ -111,14 +114,11 @@ def _record_onboard(path: str | Path, kind: str, router: Any, sysid: int | None,
         return None if ac is None else (ac.profile.telemetry, ac.design_rates())
 
     log = open_onboard(path, kind, configure)
-    if not box:
-        return None
+    if not box or log.columns is None:
+        return None, {}
     ac = box[0]
-    for t, src, updates in log.samples:
-        ac.handle_samples(src, t, updates, t - log.start_s)
-        if collect is not None:
-            collect(ac)
-    return ac
+    ac.handle_columns(log.columns, log.start_s)
+    return ac, log.columns.updates(wanted)
 
 
 def run_stream(pipe: Pipeline, stream: SignalStream, record: Iterable[str] | None = None,

@@ -18,7 +18,7 @@ columns themselves.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -95,6 +95,29 @@ class Columns:
     def positions(self, j: int) -> np.ndarray:
         """Merged positions of source ``j``'s rows, in row order."""
         return np.flatnonzero(self.src == j)
+
+    def updates(self, signals: Iterable[str]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """Per signal: the (times, values) the aircraft stores when every sample is fed (the valid
+        values of every source, in log order; one of the same time as the one before is no new
+        update)."""
+        pos = [self.positions(j) for j in range(len(self.names))]
+        out = {}
+        for s in signals:
+            ps, vs = [], []
+            for j, tp in enumerate(self.topics):
+                if s in tp.signals:
+                    c = tp.signals.index(s)
+                    ok = self.valid[j][:, c]
+                    ps.append(pos[j][ok])
+                    vs.append(tp.values[ok, c])
+            if not ps:
+                continue
+            at = np.concatenate(ps)
+            o = np.argsort(at, kind="stable")
+            t, v = self.t[at[o]], np.concatenate(vs)[o]
+            new = np.concatenate(([True], t[1:] != t[:-1]))
+            out[s] = (t[new], v[new])
+        return out
 
     def samples(self) -> Iterator[Sample]:
         """Every fed sample as ``(t, source, updates)``; a NaN value is left out, a rejected one kept."""
