@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import math
+from typing import Any
+
+import numpy as np
 
 RHO0 = 1.225  # kg/m^3, ISA sea level
 P0 = 101325.0  # Pa
@@ -33,6 +36,8 @@ def ias_from_tas(tas: float, rho: float) -> float:
     return tas * math.sqrt(rho / RHO0)
 
 
-def airspeed_from_dp(press_diff: float, rho: float = RHO0) -> float:
-    """Incompressible pitot airspeed sqrt(2 dp / rho) (negative dp reads 0)."""
+def airspeed_from_dp(press_diff: Any, rho: float = RHO0) -> Any:
+    """Incompressible pitot airspeed sqrt(2 dp / rho) (negative dp reads 0), of a float or an array."""
+    if isinstance(press_diff, np.ndarray):
+        return np.sqrt(2.0 * np.maximum(press_diff, 0.0) / rho)
     return math.sqrt(2.0 * max(press_diff, 0.0) / rho)

@@ -6,7 +6,9 @@ most of that is known in advance, per column, with numpy; ``plan`` works out, fo
 
 - where each pipeline steps: a sample carrying one of its trigger signals (a valid value), and for
   the periodic ones (``tick_s``) the samples at which the aircraft's one-second tick falls due, in
-  the order ``Aircraft._apply`` steps them;
+  the order ``Aircraft._apply`` steps them; less, for a pipeline that can say which of those steps
+  change no alarm state (``Pipeline.quiet_steps``: health), from a fresh start, recording no series,
+  with no rate gate: the state the skipped steps would leave is ``resume``d before the next step;
 - which samples must reach the aircraft for every step to see the ``SignalState`` the
   sample-by-sample path would give it: for each signal a pipeline ``reads`` (``Pipeline.reads``,
   None: all), the last sample of that signal at or before each of its steps; for each signal a
@@ -18,7 +20,8 @@ most of that is known in advance, per column, with numpy; ``plan`` works out, fo
   counts and rates) come from the whole columns.
 
 ``Aircraft.handle_columns`` runs the plan; ``tests/test_column_feed.py`` checks it against
-``handle_samples`` on the same logs.
+``handle_samples`` on the same logs, ``tests/test_quiet_steps.py`` the skipped steps against every
+step taken.
 """
 
 from __future__ import annotations

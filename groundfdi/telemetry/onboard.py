@@ -205,7 +205,7 @@ def prepare(topics: dict[str, Topic], design_hz: dict[str, float], order: dict[s
             for better in present[:i]:
                 b = topics[better]
                 fed = keep[better] & ~np.isnan(b.values[:, b.signals.index(sig)])
-                bt = np.sort(b.t[fed])
+                bt = b.t[fed]  # (increasing: in_order)
                 k = np.searchsorted(bt, tp.t, side="right") - 1
                 heard |= (k >= 0) & (tp.t - bt[np.clip(k, 0, None)] <= FALLBACK_S) if bt.size else False
             tp.values[heard, tp.signals.index(sig)] = np.nan

@@ -179,7 +179,7 @@ def _computed(name: str, data: dict[str, np.ndarray], tm: TelemetryMap, params: 
         scale = params.get("ASPD_SCALE_1", params.get("ASPD_SCALE", 1.0))
         if scale != 1.0:
             log.params_used["ASPD_SCALE_1"] = f"airspeed from differential_pressure x {scale:g}"
-        cols["airspeed"] = np.array([airspeed_from_dp(dp) for dp in cols["press_diff"].tolist()]) * scale
+        cols["airspeed"] = airspeed_from_dp(cols["press_diff"]) * scale
         fields["airspeed"] = f"{name}.{fields['press_diff'].split('.', 1)[1]} (sqrt(2 dp / rho0))"
     elif name in ("actuator_outputs", "actuator_servos"):
         maps = {"elevon_left": tm.elevon_left, "elevon_right": tm.elevon_right, "throttle": tm.throttle_servo}
