@@ -305,3 +305,14 @@ def test_other_messages_are_not_decoded(wire: Wire) -> None:
 def test_unknown_source_in_the_map_is_an_error() -> None:
     with pytest.raises(ValueError, match="telemetry.airspeed"):
         Decoder(tm(airspeed=["VFR_HUD.groundspeed"]))
+
+
+def test_airspeed_from_dp_on_an_array_is_the_float_function_value_by_value():
+    import numpy as np
+
+    from groundfdi.atmosphere import airspeed_from_dp
+
+    dp = np.concatenate([np.random.default_rng(3).uniform(-50.0, 3000.0, 2000), [np.nan, 0.0, -0.0]])
+    got = airspeed_from_dp(dp, 1.1)
+    assert np.array_equal(got, [airspeed_from_dp(x, 1.1) for x in dp.tolist()], equal_nan=True)
+    assert got[0] == got[0] and (got[dp < 0] == 0.0).all()
