@@ -186,6 +186,13 @@ def main() -> None:
     lines.append(f"- health-only replay, CPU: {ratios['dataflash']:.2f}x DFReader's parse, {ratios['ulog']:.2f}x "
                  "pyulog's (pyulog parses each topic into arrays at once; DFReader builds one object per record, "
                  "which groundfdi's DataFlash reader skips: it unpacks the mapped messages from DFReader's index)")
+    lines.append("- the ULog goal's baseline is pyulog's parse of the topics groundfdi maps "
+                 "(`message_name_filter_list`): what groundfdi's reader asks pyulog for, and the parse a user "
+                 "reading the same data would do; a real PX4 log carries many more topics, whose full parse "
+                 "takes longer and would flatter the ratio (on these simulated files both parses read the same "
+                 "topics). The health-only replay steps its pipeline about once a second (the steps that "
+                 "change no alarm are skipped: docs/telemetry.md); the full profile's time is the airspeed "
+                 "pipeline's steps at the pitot's 25 Hz (its maths, unchanged here)")
     lines.append(f"- machine: {platform.processor() or platform.machine()}, Python {platform.python_version()}, "
                  f"best of {a.repeat}; load average {os.getloadavg()[0]:.1f} at the end (2 cores: wall times "
                  "of a loaded machine vary by tens of per cent, CPU times less)")
