@@ -21,7 +21,7 @@ boot clock running on, to ``--minutes``) as a DataFlash and a ULog file, then ti
 the same run, on the same files.
 
 Goal: the health-only replay within 1.5x of the bare parse, in CPU time (``time.process_time``: the
-machine is shared; wall times beside it). The full profile's replays are timed once for CPU.
+machine is shared; wall times beside it). The full profile's replays are timed best of 2 for CPU.
 """
 
 from __future__ import annotations
@@ -82,7 +82,7 @@ log, prof, n = sys.argv[1], sys.argv[2], int(sys.argv[3])
 out = {}
 for key, af in (("health", prof), ("full", "banshee")):
     best = cpu = float("inf")
-    for _ in range(n if key == "health" else 1):
+    for _ in range(n if key == "health" else min(2, n)):
         t0, c0 = time.perf_counter(), time.process_time()
         r = replay(log, airframe=af)
         best, cpu = min(best, time.perf_counter() - t0), min(cpu, time.process_time() - c0)
@@ -155,7 +155,7 @@ def main() -> None:
             t_full, res_full = best_of(a.repeat, lambda log=log: replay(log, airframe="banshee"))
             c_base = cpu_best_of(a.repeat, lambda log=log, parse=parse: parse(log))
             c_health = cpu_best_of(a.repeat, lambda log=log: replay(log, airframe=prof))
-            c_full = cpu_best_of(1, lambda log=log: replay(log, airframe="banshee"))
+            c_full = cpu_best_of(min(2, a.repeat), lambda log=log: replay(log, airframe="banshee"))
             dur = res.report["duration_s"]
             ratios[kind] = c_health / c_base
             fed = res.report["read_stats"].get("consumed", res.report["messages"])
