@@ -19,6 +19,7 @@ import uuid
 from dataclasses import replace
 from pathlib import Path
 
+import pytest
 from flightgen import Flight, write_flight
 from sim_autopilot import SimAutopilot
 from test_dashboard import render
@@ -208,7 +209,10 @@ def _marked(token: str) -> list[int]:
     return out
 
 
-def test_no_worker_outlives_the_monitor_after_ctrl_c(tmp_path: Path) -> None:
+@pytest.mark.parametrize("how", ["ctrl-c", "kill -9"])
+def test_no_worker_outlives_the_monitor(tmp_path: Path, how: str) -> None:
+    """Ctrl-C stops the workers; an ingest killed outright (SIGKILL: nothing of it runs) leaves
+    its workers reading a pipe with no writer: they end too, as does multiprocessing's server."""
     token = f"GROUNDFDI_SHARD_TEST={uuid.uuid4().hex}"
     env = {**os.environ, "PYTHONPATH": str(ROOT), token.split("=")[0]: token.split("=")[1]}
     cfg = tmp_path / "monitor.toml"
@@ -223,17 +227,20 @@ def test_no_worker_outlives_the_monitor_after_ctrl_c(tmp_path: Path) -> None:
         assert first.startswith("groundfdi monitor:"), first + proc.stdout.read()
         children = set(_marked(token)) - {proc.pid}
         assert len(children) >= 3  # two workers and multiprocessing's forkserver (and resource tracker)
-        proc.send_signal(signal.SIGINT)
+        proc.send_signal(signal.SIGINT if how == "ctrl-c" else signal.SIGKILL)
         out, _ = proc.communicate(timeout=30)
     finally:
         if proc.poll() is None:
             proc.kill()
-    assert proc.returncode == 130, out
     end = time.monotonic() + 10
     while _marked(token) and time.monotonic() < end:
         time.sleep(0.05)
     assert _marked(token) == []
-    assert "stopped:" in out and "Traceback" not in out
+    if how == "ctrl-c":
+        assert proc.returncode == 130, out
+        assert "stopped:" in out and "Traceback" not in out
+    else:
+        assert proc.returncode == -signal.SIGKILL
 
 
 def test_rate_requests_from_a_worker_reach_the_autopilot() -> None:
