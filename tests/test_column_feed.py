@@ -11,13 +11,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from logtools import fixed_wing_ulog
 
 from groundfdi.aircraft import Aircraft
 from groundfdi.column_feed import plan
 from groundfdi.profile import load_profile
 from groundfdi.replay import replay
 from groundfdi.signals import SIGNALS, SignalState
-from groundfdi.sim.onboard_logs import ULogWriter, tlog_to_onboard
+from groundfdi.sim.onboard_logs import tlog_to_onboard
 from groundfdi.telemetry.onboard import Decimator, open_onboard
 from groundfdi.telemetry.tlog import tlog_records
 
@@ -109,12 +110,7 @@ def test_health_alone_reads_few_samples_and_sees_the_same(flights, monkeypatch, 
 def ulog_with_imu_spikes(path: Path, spikes: list[int]) -> tuple[Path, np.ndarray]:
     """20 s of level flight: attitude, airspeed and GPS at 10-25 Hz, the IMU at 250 Hz with
     ``spikes`` (sample indices) at 1000 m/s^2 (beyond the 160 m/s^2 any IMU reads)."""
-    w = ULogWriter(1_000_000)
-    w.add_topic("vehicle_attitude", [("float[4]", "q")])
-    w.add_topic("airspeed", [("float", "indicated_airspeed_m_s"), ("float", "true_airspeed_m_s")])
-    w.add_topic("vehicle_gps_position", [("int32_t", "lat"), ("int32_t", "lon"), ("int32_t", "alt"),
-                                         ("float", "vel_m_s"), ("float", "cog_rad"), ("uint8_t", "fix_type")])
-    w.add_topic("sensor_combined", [("float[3]", "gyro_rad"), ("float[3]", "accelerometer_m_s2")])
+    w = fixed_wing_ulog()
     rng = np.random.default_rng(11)
     t_imu = 1.0 + np.arange(5000) * 0.004 + rng.normal(0, 1e-4, 5000)
     bad = set(spikes)

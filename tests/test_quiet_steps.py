@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from logtools import fixed_wing_ulog
 
 from groundfdi.aircraft import Aircraft
 from groundfdi.column_feed import plan
@@ -17,7 +18,6 @@ from groundfdi.pipelines.health import HealthPipeline
 from groundfdi.profile import load_profile
 from groundfdi.replay import replay
 from groundfdi.signals import SignalState
-from groundfdi.sim.onboard_logs import ULogWriter
 from groundfdi.telemetry.onboard import Decimator, open_onboard
 
 LOGS = Path(__file__).resolve().parent.parent / "replay_logs"
@@ -64,12 +64,7 @@ def flight(path: Path, spikes: list[int], nans: list[int]) -> Path:
     ``nans``: NaN, both in its az). The airspeed (seeded noise) freezes for 6 s at 20 s (an alarm, cleared
     after it), for 3 s at 45 s (none), for 6 s at 95 s on the ground (none); silent 3 s at 60 s (stale);
     the ground speed drops below the flight speed at 90 s."""
-    w = ULogWriter(1_000_000)
-    w.add_topic("vehicle_attitude", [("float[4]", "q")])
-    w.add_topic("airspeed", [("float", "indicated_airspeed_m_s"), ("float", "true_airspeed_m_s")])
-    w.add_topic("vehicle_gps_position", [("int32_t", "lat"), ("int32_t", "lon"), ("int32_t", "alt"),
-                                         ("float", "vel_m_s"), ("float", "cog_rad"), ("uint8_t", "fix_type")])
-    w.add_topic("sensor_combined", [("float[3]", "gyro_rad"), ("float[3]", "accelerometer_m_s2")])
+    w = fixed_wing_ulog()
     rng = np.random.default_rng(5)
     n_imu = 30000
     t_imu = 1.0 + np.arange(n_imu) * 0.004 + rng.normal(0, 1e-4, n_imu)
