@@ -36,8 +36,9 @@ from typing import Any
 HERE = Path(__file__).resolve().parent
 sys.path[:0] = [str(HERE), str(HERE.parent / "tests")]
 
+from _fleet_streams import SENDER, fleet, fleet_config, flights, snapshot_configs  # noqa: E402
 from floodgen import FLOODER, foreign_frames, junk_pool  # noqa: E402
-from monitor_load import SENDER, fleet, fleet_config, flights, rss_mb, snapshot_configs  # noqa: E402
+from monitor_load import rss_mb  # noqa: E402
 
 from groundfdi.events import Event  # noqa: E402
 from groundfdi.monitor.daemon import Monitor  # noqa: E402
