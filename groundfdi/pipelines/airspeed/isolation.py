@@ -27,6 +27,10 @@ Without a thrust model (``Signatures.thrust`` False: a governed constant-speed p
 thrust is no function of shaft speed and airspeed) R2 and R5 carry no weight, propulsion is no
 hypothesis, and R1 alone is the detection: the pitot where the GPS check finds the GPS consistent,
 otherwise ``airspeed_inconsistent`` (pitot or GPS).
+
+The response test (``response.py``: the pitot does not follow the IMU's accelerations, frozen or
+lagging) implicates the pitot only: its z = g / threshold adds (z / sigma fraction)^2 to the
+misfits of propulsion and GPS, and z >= 1 is a pitot signature of its own (held as the others).
 """
 
 from __future__ import annotations
@@ -57,6 +61,7 @@ class Signatures(NamedTuple):
     damping: float  # lambda [1/s]: R5's response per m/s of pitot bias
     r1_armed: bool  # R1 is a residual (the wind is known)
     thrust: bool = True  # the thrust-model residuals R2, R5 carry evidence (False: constant-speed propeller)
+    response: float = 0.0  # the response test's g / threshold (response.py): >= 1 the pitot does not follow the IMU
 
 
 class Isolation(NamedTuple):
@@ -82,6 +87,12 @@ def hypotheses(p: AirspeedParams, lv: LevelState, sg: Signatures, gps_state: int
     fits = {"airspeed_sensor": pitot,
             "propulsion": fit_signature(y, sigma, (0.0, 1.0, r5_per_r2)),
             "gps": fit_signature(y, sigma, (1.0, 0.0, 0.0))}
+    # the pitot that does not follow the IMU's accelerations: a misfit of every hypothesis but the pitot's
+    # (a thrust-model or GPS error moves the aircraft and the pitot together), weighted as the levels are
+    if sg.response > 0.0:
+        miss = (sg.response / f) ** 2
+        for k in ("propulsion", "gps"):
+            fits[k] = Fit(fits[k].size, fits[k].chi2 + miss)
     excluded = ("gps",) if gps_state > 0 else (("airspeed_sensor", "propulsion") if gps_state < 0 else ())
     if not sg.thrust:  # no thrust model to be off: propulsion is not diagnosable
         excluded += ("propulsion",)
@@ -112,16 +123,18 @@ def isolate(p: AirspeedParams, dec: Decisions, g: Triple, gam: Triple, lv: Level
     quiet2 = sg.thrust and (g[1] < ff * gam[1] and z2 < lf
                             and abs(level[1]) < GPS_QUIET_R2_FRACTION * sg.share * abs(level[0]) and z5 < lf)
     if gps_state == 0:  # no position check: Table II through R2 (and R5)
-        gps_on, pitot_by_gps = d[0] and (d[2] or dec.level_only[0]) and quiet2, False
+        gps_on, pitot_on = d[0] and (d[2] or dec.level_only[0]) and quiet2, False
     else:  # R1 fired: the GPS check says whether it is the GPS or (GPS consistent) the pitot
         gps_on = d[0] and gps_state < 0
         # (R1's own tests, not the scale guard alone: a scale estimate that wandered in rough air
         # with GPS consistent is not enough to call the pitot)
-        pitot_by_gps = dec.r1_tested and gps_state > 0 and (quiet2 or not sg.thrust)
+        pitot_on = dec.r1_tested and gps_state > 0 and (quiet2 or not sg.thrust)
     propulsion_on = d[1] and (d[2] or dec.level_only[1]) and quiet1
+    # the response test: the pitot stopped following the IMU (frozen, lagging), whatever R1 and R2 say
+    pitot_on = pitot_on or sg.response >= 1.0
     # without the thrust model R1 alone is the detection (pitot or GPS until the GPS check separates them)
-    unisolated = pitot_rule or gps_on or propulsion_on or pitot_by_gps or (not sg.thrust and dec.r1_tested)
-    signatures = (("gps", gps_on), ("propulsion", propulsion_on), ("airspeed_sensor", pitot_by_gps),
+    unisolated = pitot_rule or gps_on or propulsion_on or pitot_on or (not sg.thrust and dec.r1_tested)
+    signatures = (("gps", gps_on), ("propulsion", propulsion_on), ("airspeed_sensor", pitot_on),
                   (INCONSISTENT, unisolated))
     if not (since or any(on for _, on in signatures)):
         return Isolation(None, {}, fits, near)
@@ -140,12 +153,15 @@ def _indices(residuals: tuple[str, ...]) -> tuple[int, ...]:
     return tuple(RESIDUALS.index(r) for r in residuals)
 
 
-def evidence(diagnosis: str, dec: Decisions, gps_state: int) -> tuple[str, ...]:
-    """The tests that decided ("R1", "R2", "R3", "R5", and the GPS check's "GPSok" / "GPSbad")."""
+def evidence(diagnosis: str, dec: Decisions, gps_state: int, response: bool = False) -> tuple[str, ...]:
+    """The tests that decided ("R1", "R2", "R3", "R5", the GPS check's "GPSok" / "GPSbad", and "IMU":
+    the pitot does not follow the IMU's accelerations)."""
     fired = dec.joint if diagnosis == "airspeed_sensor" else dec.d
     names = tuple(f"R{i + 1}" for i in range(3) if fired[i]) + (("R5",) if dec.r5 else ())
     if gps_state:
         names += ("GPSok",) if gps_state > 0 else ("GPSbad",)
+    if response:
+        names += ("IMU",)
     return names
 
 

@@ -9,6 +9,7 @@ the named constants of the step, each with its reason.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -144,6 +145,25 @@ class AirspeedParams:
     gps_check_threshold: float = param(1.5, doc="GPS velocity inconsistent beyond this (calibrate: 1.5 x the "
                                        "largest fault-free value, at least 0.5); below half of it GPS is "
                                        "consistent", units="m/s", lo=0.05)
+    # --- pitot response to the aircraft's own accelerations (response.py, methods/pitot_response.py; not in
+    # the paper): a frozen reading or a pneumatic lag
+    response_check: bool = param(True, doc="compare the pitot with the integrated air-path acceleration the IMU "
+                                 "sees over response_window bins: the GLR g = N/2 ln(S(0) / min_tau S(tau)) of a "
+                                 "lagging (tau in response_taus) or frozen (tau = inf) pitot against one that follows; "
+                                 "above response_threshold it is the pitot's signature (propulsion and GPS do not "
+                                 "move it)")
+    response_bin_s: float = param(1.0, doc="the pitot and the inertial speed are averaged over bins of this length",
+                                  units="s", lo=0.05, source="the pneumatic lags of interest are >= 5 s; 1 s bins "
+                                  "average the pitot's white noise and the engine vibration on ax")
+    response_window: int = param(30, doc="bins of the response test's window", units="bins", lo=4, hi=1000,
+                                 source="tuning flights (seeds 5140-5147): 30 s separated frozen and tau = 20 s lags "
+                                 "(g 77-194) from fault-free flights (g <= 26); 60 s only delayed them")
+    response_taus: list[float] = param([5.0, 10.0, 20.0, 40.0], doc="the finite lags tried (the frozen reading, "
+                                       "tau = inf, always is)", units="s")
+    response_threshold: float = param(math.inf, doc="g above this is the pitot's signature (calibrate: "
+                                      "response_margin x the largest fault-free g; inf: not calibrated, off)", lo=0.0)
+    response_margin: float = param(1.5, doc="calibrate: response_threshold is this x the largest fault-free g",
+                                   lo=1.0, source="as the GPS check's 1.5 x the largest fault-free value")
     # --- adaptation halt, Sec. VIII (halt.py)
     freeze_fraction: float = param(0.5, doc="freeze both estimators when a GLRT passes this fraction of its "
                                    "threshold", source=f"{HB} Sec. VIII (gamma_i/2)", lo=0.0, hi=1.0)
