@@ -18,7 +18,15 @@ ratio of "the pitot lags by tau" against "the pitot follows" is
 
     g = (N / 2) ln( S(0) / min_tau S(tau) )
 
-It needs activity: in steady flight both sums are the pitot's noise and gusts, and g ~ 0; when the
+The accelerometer's white noise (engine vibration, sigma_a) integrates into a random walk in v_in
+that a healthy pitot in calm air does not follow either: its expected share of the detrended sums,
+E_rw = sigma_a^2 dt bin_s tr(M C) (M the detrending projection, C_ij = min(i, j) the walk's
+covariance in bins; sigma_a^2 from the sample-to-sample differences of the acceleration), is added
+to every S(tau) of the denominator, so only activity beyond it counts:
+
+    g = (N / 2) ln( S(0) / (min_tau S(tau) + E_rw) )
+
+It needs activity: in steady flight both sums are the pitot's noise and gusts, and g <= 0; when the
 aircraft speeds up, slows down, climbs or turns, a pitot that follows keeps S(0) small while S(tau)
 grows, and a frozen or lagging one makes S(0) grow with the activity while S(inf) (its own noise)
 or S(tau) stays small. A variance collapse of the pitot against what the IMU sees, not bit-exact
@@ -70,6 +78,11 @@ class PitotResponse:
         self.window = window
         self.taus = tuple(sorted(float(x) for x in taus if x > 0.0)) + (math.inf,)
         self._t = np.arange(window, dtype=float) * bin_s
+        idx = np.arange(1, window + 1, dtype=float)
+        x = np.c_[np.ones(window), idx]
+        m = np.eye(window) - x @ np.linalg.pinv(x)
+        #: tr(M C): the detrended random walk's expected sum of squares per unit increment variance
+        self._walk = float(np.trace(m @ np.minimum.outer(idx, idx)))
         self.reset()
 
     def reset(self) -> None:
@@ -79,12 +92,21 @@ class PitotResponse:
         self._bins: deque[tuple[float, ...]] = deque(maxlen=self.window)  # (pitot, v_in, L_tau v_in...)
         self._sum_p = self._sum_v = self._n = 0.0
         self._bin_dt = 0.0
+        self._a_prev = math.nan
+        self._diff2 = self._diff_n = 0.0  # sums of (a_k - a_(k-1))^2 / 2 and their count: sigma_a^2
+        self._dt_sum = 0.0
         self.last = Response(math.nan, math.nan, math.nan)
 
     def update(self, dt: float, v_pitot: float, dv_dt: float) -> Response | None:
         """One sample: ``dt`` since the last one [s], the pitot's true airspeed and the air-path
         acceleration. Returns the statistic when a bin completes, else None."""
         self._v_in += dv_dt * dt
+        if dt > 0.0 and self._a_prev == self._a_prev:
+            d = dv_dt - self._a_prev
+            self._diff2 += 0.5 * d * d
+            self._diff_n += 1.0
+            self._dt_sum += dt
+        self._a_prev = dv_dt
         self._sum_p += v_pitot
         self._sum_v += self._v_in
         self._n += 1.0
@@ -106,6 +128,13 @@ class PitotResponse:
         self.last = self._statistic()
         return self.last
 
+    def walk_rss(self) -> float:
+        """E_rw: the accelerometer noise's expected share of a detrended sum over the window."""
+        if self._diff_n <= 0.0:
+            return 0.0
+        var_a = self._diff2 / self._diff_n
+        return var_a * (self._dt_sum / self._diff_n) * self.bin_s * self._walk
+
     def _statistic(self) -> Response:
         b = np.asarray(self._bins)
         p, t = b[:, 0], self._t
@@ -115,7 +144,7 @@ class PitotResponse:
         s0, s = max(s0, floor), np.maximum(s, floor)
         k = int(np.argmin(s))
         half_n = 0.5 * self.window
-        g = half_n * math.log(s0 / float(s[k]))
+        g = half_n * math.log(s0 / (float(s[k]) + self.walk_rss()))
         tau, var = self.taus[k], math.nan
         if g <= 0.0:
             return Response(g, 0.0, math.nan)
