@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from groundfdi.calibrate import serial_map
-from groundfdi.calibrate.airspeed_response import response_threshold
+from groundfdi.calibrate.airspeed_pitot_only import response_threshold
 from groundfdi.methods.pitot_response import PitotResponse, airpath_acceleration, detrended_rss
 from groundfdi.pipelines.airspeed import AirspeedParams
 from groundfdi.pipelines.airspeed.checks import LevelState

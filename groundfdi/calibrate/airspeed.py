@@ -27,7 +27,7 @@ __all__ = ["CALIBRATED_KEYS", "CalibrationResult", "calibrate", "calibrate_strea
 
 _CAL_SERIES = ("r1", "r2", "r3", "glrt_r1", "glrt_r2", "glrt_r3", "a_hat", "theta_uu", "turbulence", "armed",
                "level_r1", "level_r2", "level_r3", "armed_r1",
-               "level_start", "level_r5", "gps_incons", "alpha", "cx_imu", "response_g")
+               "level_start", "level_r5", "gps_incons", "alpha", "cx_imu", "response_g", "triangle_lo")
 
 
 #: the raw signals the flight's pitot scale is fitted to, and the propeller check's

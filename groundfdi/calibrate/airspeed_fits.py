@@ -26,7 +26,7 @@ from ..methods.weibull_threshold import (
     weather_factor,
 )
 from ..pipelines.airspeed import RESIDUALS, AirspeedParams
-from .airspeed_response import response_threshold
+from .airspeed_pitot_only import response_threshold, triangle_threshold
 from .pooled import Corpus, pooled_median, pooled_quantiles, pooled_span, pooled_weibull_tail
 
 #: fitted only for the two-parameter form (28) (``two_parameter``)
@@ -36,7 +36,8 @@ TWO_PARAMETER_KEYS = ("theta_uua0", "theta_uuaa0")
 CALIBRATED_KEYS = ("scale0", "theta_uu0", "ar_r1", "ar_r2", "ar_r3", "pfa_per_hour", "weibull_k", "weibull_b",
                    "weather_ref", "weather_exponent", "reset_axis_r", "reset_axis_slope", "alarm_joint_level",
                    "scale_guard", "theta_guard", "gps_check_threshold", "level_k", "level_scale0", "level_scale1",
-                   "level_start_scale0", "level_start_scale1", "response_threshold")
+                   "level_start_scale0", "level_start_scale1", "response_threshold",
+                   "triangle_threshold")
 
 Flight = tuple[dict[str, np.ndarray], list[float], list[float]]  # series, pitot scales, shaft-speed slopes
 #: ``run(params, first)`` -> the flights replayed with ``params``, kept in the corpus (with their
@@ -381,7 +382,8 @@ def _second_pass_fits(corpus: Corpus, every: list[Any], base: AirspeedParams, pf
         ax_s.append(round(1.5 * q_slope, 4))
     lines.append(f"reset ellipse (48): R_t = {ax_r}, Rdot_t = {ax_s}")
     resp_thr, line = response_threshold(corpus, kept, base)
-    lines.append(line)
+    tri_thr, line2 = triangle_threshold(corpus, kept, base)
+    lines += [line, line2]
     pre = "pipelines.airspeed."
     values: dict[str, Any] = {
         pre + "scale0": round(scale0, 5), pre + "theta_uu0": round(theta0, 5),
@@ -394,7 +396,7 @@ def _second_pass_fits(corpus: Corpus, every: list[Any], base: AirspeedParams, pf
         pre + "scale_guard": scale_guard, pre + "theta_guard": theta_guard, pre + "gps_check_threshold": gps_thr,
         pre + "level_k": level_k, pre + "level_scale0": env["cruise"][0], pre + "level_scale1": env["cruise"][1],
         pre + "level_start_scale0": env["start"][0], pre + "level_start_scale1": env["start"][1],
-        pre + "response_threshold": resp_thr,
+        pre + "response_threshold": resp_thr, pre + "triangle_threshold": tri_thr,
     }
     if base.two_parameter:
         values[pre + "theta_uua0"] = round(drag[0], 5)

@@ -28,9 +28,10 @@ thrust is no function of shaft speed and airspeed) R2 and R5 carry no weight, pr
 hypothesis, and R1 alone is the detection: the pitot where the GPS check finds the GPS consistent,
 otherwise ``airspeed_inconsistent`` (pitot or GPS).
 
-The response test (``response.py``: the pitot does not follow the IMU's accelerations, frozen or
-lagging) implicates the pitot only: its z = g / threshold adds (z / sigma fraction)^2 to the
-misfits of propulsion and GPS, and z >= 1 is a pitot signature of its own (held as the others).
+The pitot-only tests (``response.py``: the pitot does not follow the IMU's accelerations, frozen or
+lagging; ``triangle.py``: a bias against the GPS wind triangle with the scale fixed) implicate the
+pitot only: their z (test over threshold) adds (z / sigma fraction)^2 to the misfits of propulsion
+and GPS, and z >= 1 is a pitot signature of its own (held as the others).
 """
 
 from __future__ import annotations
@@ -61,7 +62,8 @@ class Signatures(NamedTuple):
     damping: float  # lambda [1/s]: R5's response per m/s of pitot bias
     r1_armed: bool  # R1 is a residual (the wind is known)
     thrust: bool = True  # the thrust-model residuals R2, R5 carry evidence (False: constant-speed propeller)
-    response: float = 0.0  # the response test's g / threshold (response.py): >= 1 the pitot does not follow the IMU
+    #: the pitot-only tests' z (the larger of response.py's and triangle.py's): >= 1 the pitot's signature
+    pitot_only: float = 0.0
 
 
 class Isolation(NamedTuple):
@@ -87,10 +89,10 @@ def hypotheses(p: AirspeedParams, lv: LevelState, sg: Signatures, gps_state: int
     fits = {"airspeed_sensor": pitot,
             "propulsion": fit_signature(y, sigma, (0.0, 1.0, r5_per_r2)),
             "gps": fit_signature(y, sigma, (1.0, 0.0, 0.0))}
-    # the pitot that does not follow the IMU's accelerations: a misfit of every hypothesis but the pitot's
+    # the pitot-only tests: a misfit of every hypothesis but the pitot's
     # (a thrust-model or GPS error moves the aircraft and the pitot together), weighted as the levels are
-    if sg.response > 0.0:
-        miss = (sg.response / f) ** 2
+    if sg.pitot_only > 0.0:
+        miss = (sg.pitot_only / f) ** 2
         for k in ("propulsion", "gps"):
             fits[k] = Fit(fits[k].size, fits[k].chi2 + miss)
     excluded = ("gps",) if gps_state > 0 else (("airspeed_sensor", "propulsion") if gps_state < 0 else ())
@@ -130,8 +132,8 @@ def isolate(p: AirspeedParams, dec: Decisions, g: Triple, gam: Triple, lv: Level
         # with GPS consistent is not enough to call the pitot)
         pitot_on = dec.r1_tested and gps_state > 0 and (quiet2 or not sg.thrust)
     propulsion_on = d[1] and (d[2] or dec.level_only[1]) and quiet1
-    # the response test: the pitot stopped following the IMU (frozen, lagging), whatever R1 and R2 say
-    pitot_on = pitot_on or sg.response >= 1.0
+    # the pitot-only tests (frozen, lagging, biased against the triangle), whatever R1 and R2 say
+    pitot_on = pitot_on or sg.pitot_only >= 1.0
     # without the thrust model R1 alone is the detection (pitot or GPS until the GPS check separates them)
     unisolated = pitot_rule or gps_on or propulsion_on or pitot_on or (not sg.thrust and dec.r1_tested)
     signatures = (("gps", gps_on), ("propulsion", propulsion_on), ("airspeed_sensor", pitot_on),
@@ -153,15 +155,18 @@ def _indices(residuals: tuple[str, ...]) -> tuple[int, ...]:
     return tuple(RESIDUALS.index(r) for r in residuals)
 
 
-def evidence(diagnosis: str, dec: Decisions, gps_state: int, response: bool = False) -> tuple[str, ...]:
-    """The tests that decided ("R1", "R2", "R3", "R5", the GPS check's "GPSok" / "GPSbad", and "IMU":
-    the pitot does not follow the IMU's accelerations)."""
+def evidence(diagnosis: str, dec: Decisions, gps_state: int, response: bool = False,
+             triangle: bool = False) -> tuple[str, ...]:
+    """The tests that decided ("R1", "R2", "R3", "R5", the GPS check's "GPSok" / "GPSbad", "IMU": the
+    pitot does not follow the IMU's accelerations, "TRI": biased against the fixed-scale triangle)."""
     fired = dec.joint if diagnosis == "airspeed_sensor" else dec.d
     names = tuple(f"R{i + 1}" for i in range(3) if fired[i]) + (("R5",) if dec.r5 else ())
     if gps_state:
         names += ("GPSok",) if gps_state > 0 else ("GPSbad",)
     if response:
         names += ("IMU",)
+    if triangle:
+        names += ("TRI",)
     return names
 
 

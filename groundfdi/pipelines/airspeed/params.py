@@ -164,6 +164,23 @@ class AirspeedParams:
                                       "response_margin x the largest fault-free g; inf: not calibrated, off)", lo=0.0)
     response_margin: float = param(1.5, doc="calibrate: response_threshold is this x the largest fault-free g",
                                    lo=1.0, source="as the GPS check's 1.5 x the largest fault-free value")
+    # --- pitot bias against the GPS wind triangle with the scale fixed (triangle.py, methods/triangle_bias.py;
+    # not in the paper): a bias present from take-off, which the adaptive estimators learn
+    triangle_check: bool = param(True, doc="estimate the pitot bias from the squared wind triangle with the scale "
+                                 "fixed at scale0 and its constant free, over the flight; |b| - triangle_sigmas sd "
+                                 "above triangle_threshold is the pitot's signature (a GPS velocity offset goes into "
+                                 "the wind, a propulsion fault does not reach it)")
+    triangle_corr_s: float = param(5.0, doc="the triangle's residual variance is inflated by this many seconds of "
+                                   "samples (gusts correlate them)", units="s", lo=0.0,
+                                   source="the light aircraft's turbulence length over airspeed, ~5 s "
+                                   "(docs/sim-lightplane.md); tuning flights 5152-5155 and 5000-5003")
+    triangle_sigmas: float = param(3.0, doc="the bias counts as |b| - this x its standard deviation", lo=0.0,
+                                   source="a 3-sigma lower bound (set a priori)")
+    triangle_threshold: float = param(math.inf, doc="|b| - triangle_sigmas sd above this is the pitot's signature "
+                                      "(calibrate: triangle_margin x the largest fault-free value, at least 0.5 m/s; "
+                                      "inf: not calibrated, off)", units="m/s", lo=0.0)
+    triangle_margin: float = param(1.5, doc="calibrate: triangle_threshold is this x the largest fault-free value",
+                                   lo=1.0, source="as the GPS check's 1.5 x the largest fault-free value")
     # --- adaptation halt, Sec. VIII (halt.py)
     freeze_fraction: float = param(0.5, doc="freeze both estimators when a GLRT passes this fraction of its "
                                    "threshold", source=f"{HB} Sec. VIII (gamma_i/2)", lo=0.0, hi=1.0)

@@ -20,6 +20,7 @@ from .isolation import HYPOTHESES, INCONSISTENT, Isolation, ResetToNormal, Signa
 from .params import AirspeedParams, thrust_model
 from .residuals import Inputs, ResidualGenerator, Residuals, stale_reason
 from .response import ResponseCheck
+from .triangle import TriangleCheck
 
 #: the pipeline's faults and the sensor each concerns (INCONSISTENT: detected, not yet isolated)
 FAULTS = (("airspeed_sensor", "airspeed"), ("gps", "gps"), ("propulsion", "propulsion"), (INCONSISTENT, "airspeed"))
@@ -27,7 +28,7 @@ SERIES = ("r1", "r2", "r3", "glrt_r1", "glrt_r2", "glrt_r3", "gamma_r1", "gamma_
           "psi_w", "u_hat", "theta_uu", "adapting", "turbulence", "armed", "r4_r1", "r4_r2", "level_r1", "level_r2",
           "level_r3", "h_r1", "h_r2", "h_r3", "armed_r1", "level_start", "r5", "level_r5", "h_r5", "gps_incons",
           "chi2_pitot", "chi2_propulsion", "chi2_gps", "alpha", "cx_imu", "response_g", "response_h",
-          "response_tau", "response_tau_sd")
+          "response_tau", "response_tau_sd", "triangle_b", "triangle_sd", "triangle_lo", "triangle_h")
 #: the two-parameter form's largest angle of attack for the gain bound (63) [rad]
 ALPHA_MAX = 0.3
 #: what the operator is told where the thrust-model residuals are off
@@ -50,11 +51,12 @@ class AirspeedPipeline(Pipeline):
     required_signals = ("airspeed", "groundspeed", "course", "engine_speed", "pitch")
     thresholds = {"glrt_r1": "gamma_r1", "glrt_r2": "gamma_r2", "glrt_r3": "gamma_r3", "level_r1": "h_r1",
                   "level_r2": "h_r2", "level_r3": "h_r3", "level_r5": "h_r5", "gps_incons": "gps_check_threshold",
-                  "response_g": "response_h"}
+                  "response_g": "response_h", "triangle_lo": "triangle_h"}
     series_units = {**dict.fromkeys(("r1", "r2", "r3", "level_r1", "level_r2", "level_r3", "h_r1", "h_r2", "h_r3",
                                      "v_w", "u_hat", "gps_incons"), "m/s"),
                     "r5": "m/s²", "level_r5": "m/s²", "h_r5": "m/s²", "psi_w": "rad", "alpha": "rad",
-                    "response_tau": "s", "response_tau_sd": "s"}
+                    "response_tau": "s", "response_tau_sd": "s",
+                    **dict.fromkeys(("triangle_b", "triangle_sd", "triangle_lo", "triangle_h"), "m/s")}
 
     @staticmethod
     def check_profile(params: AirspeedParams, profile: Any) -> None:
@@ -81,6 +83,8 @@ class AirspeedPipeline(Pipeline):
         self.gps = GpsCheck(p)
         self.response = ResponseCheck(p)
         self._response = self.response.state
+        self.triangle = TriangleCheck(p)
+        self._pitot_only = 0.0  # the larger z of the response and triangle tests (armed)
         self.halt = AdaptationHalt(p, self.residuals.ekf, self.residuals.observer)
         self.reset_normal = ResetToNormal(p)
         #: the thrust law T(n, V) of (3) holds: R2, R3, R5 carry evidence. A governed constant-speed
@@ -124,6 +128,7 @@ class AirspeedPipeline(Pipeline):
         if inp.vg < gen.flight_speed:  # on the ground / launch: nothing to diagnose
             gen.landed()
             self.response.reset()
+            self.triangle.reset()
             self.series["armed"] = 0.0
             return self._verdicts(t)
         if gen.start_flight(t, inp):
@@ -131,6 +136,7 @@ class AirspeedPipeline(Pipeline):
         if gen.find_wind(t, inp):
             self._wind_known(t)
         res = gen.measure(t, dt, inp, sig)
+        tri = self.triangle.update(dt, inp.v_pitot, inp.vg, inp.course)
         g = self.glrt.update(res.block, res.turbulence)
         if res.block is not None and not self.halt.frozen:
             self.halt.remember()
@@ -141,9 +147,13 @@ class AirspeedPipeline(Pipeline):
         guards = self.guard.update(float(gen.ekf.x[2]), gen.observer.theta_uu, armed, armed_r1)
         dec = decide(p, g, self.glrt.gamma, lv, guards, armed, armed_r1, self.thrust_model)
         rs = self.response.update(t, dt, inp.v_pitot, inp.vg, sig) if armed else self.response.state
-        if armed and rs.z > 0.0:  # a pitot that stops following the IMU halts adaptation as the tests do
-            dec = dec._replace(half=dec.half or rs.z > p.freeze_fraction, low=dec.low and rs.z < p.unfreeze_fraction)
         self._response = rs
+        # the pitot-only tests (a pitot that stops following the IMU, a bias against the fixed-scale triangle)
+        # halt adaptation as the others do
+        pz = max(rs.z, tri.z) if armed else 0.0
+        if pz > 0.0:
+            dec = dec._replace(half=dec.half or pz > p.freeze_fraction, low=dec.low and pz < p.unfreeze_fraction)
+        self._pitot_only = pz
         self.update_diagnosis(t, inp, res, dec, g, lv, gps_state, armed_r1)
         self._publish(res, g, lv, armed, armed_r1, gps_incons)
         self.series["alpha"] = inp.alpha
@@ -157,7 +167,7 @@ class AirspeedPipeline(Pipeline):
         s = self.series
         if self.diagnosis is None or self.diagnosis == INCONSISTENT:
             share, lam = self.residuals.pitot_share(inp)
-            sg = Signatures(share, lam, armed_r1, self.thrust_model, self._response.z)
+            sg = Signatures(share, lam, armed_r1, self.thrust_model, self._pitot_only)
             iso = isolate(self.params, dec, g, self.glrt.gamma, lv, sg, gps_state, self._signatures, t)
             self._signatures = iso.since
             s["chi2_pitot"], s["chi2_propulsion"], s["chi2_gps"] = (iso.fits[k].chi2 for k in HYPOTHESES)
@@ -165,7 +175,8 @@ class AirspeedPipeline(Pipeline):
             if diag is not None and diag != self.diagnosis and not (diag == INCONSISTENT and self.diagnosis):
                 upgrade = self.diagnosis is not None
                 self.diagnosis, self._diag_since, self._iso = diag, t, iso
-                self._fired = evidence(diag, dec, gps_state, self._response.z >= 1.0)
+                self._fired = evidence(diag, dec, gps_state, self._response.z >= 1.0 and self._pitot_only >= 1.0,
+                                       self.triangle.state.z >= 1.0 and self._pitot_only >= 1.0)
                 self.reset_normal.arm()
                 if not upgrade:
                     self.halt.freeze(t)
@@ -226,6 +237,9 @@ class AirspeedPipeline(Pipeline):
         s["response_g"], s["response_tau"] = rs.g, rs.tau
         s["response_tau_sd"] = math.sqrt(rs.tau_var) if rs.tau_var >= 0.0 else math.nan
         s["response_h"] = self.params.response_threshold
+        tri = self.triangle.state
+        s["triangle_b"], s["triangle_sd"], s["triangle_lo"] = tri.b, tri.sd, tri.lo
+        s["triangle_h"] = self.params.triangle_threshold
 
     def _verdicts(self, t: float) -> list[Verdict]:
         diag = self.diagnosis
@@ -243,6 +257,8 @@ class AirspeedPipeline(Pipeline):
                 err = recent(0)  # pitot minus GPS-plus-wind airspeed
                 msg = f"pitot reads {err:+.1f} m/s against GPS+wind{self._response_text()} ({fired} decide H1)"
                 est = {"error_mps": round(err, 2), "residuals": list(self._fired), "r2_error_mps": round(recent(1), 2)}
+                if "TRI" in self._fired:
+                    est["triangle_bias_mps"] = round(self.triangle.state.b, 2)
                 if "IMU" in self._fired:
                     est["lag_s"] = round(self._response.tau, 1) if math.isfinite(self._response.tau) else "frozen"
                 short = f"{err:+.1f}m/s {fired}"
@@ -275,12 +291,15 @@ class AirspeedPipeline(Pipeline):
         return out
 
     def _response_text(self) -> str:
-        """What the response test says of the pitot, when it took part in the decision."""
-        if "IMU" not in self._fired:
-            return ""
-        tau = self._response.tau
-        return (", does not follow the IMU's accelerations (frozen)" if not math.isfinite(tau)
-                else f", lags the IMU's accelerations by ~{tau:.0f} s")
+        """What the pitot-only tests say of the pitot, when they took part in the decision."""
+        out = ""
+        if "TRI" in self._fired:
+            out += f", {self.triangle.state.b:+.1f} m/s against the fixed-scale wind triangle"
+        if "IMU" in self._fired:
+            tau = self._response.tau
+            out += (", does not follow the IMU's accelerations (frozen)" if not math.isfinite(tau)
+                    else f", lags the IMU's accelerations by ~{tau:.0f} s")
+        return out
 
     # ---- dashboard (Pipeline.display / state_text)
     def display(self, sig: SignalState) -> list[tuple[str, float | None, str]]:
