@@ -90,15 +90,15 @@ def make_log(job: tuple[str, str, int, str]) -> tuple[str, float | None]:
     return path, rec.crash_t
 
 
-def calibrate(job: tuple[str, list[str], str, bool]) -> tuple[str, str]:
+def calibrate(job: tuple[str, list[str], str, bool, str]) -> tuple[str, str]:
     """`groundfdi calibrate --pipeline airspeed` (the CLI, as a user runs it); returns (profile, report).
     With ``reuse`` an existing calibrated profile and its report (NAME.report.txt) are taken as they are."""
-    airframe, logs, out, reuse = job
+    airframe, logs, out, reuse, profiles = job
     rep = Path(out).with_suffix(".report.txt")
     if reuse and Path(out).is_file() and rep.is_file():
         return out, rep.read_text()
     cmd = [sys.executable, "-m", "groundfdi.cli", "calibrate", *logs, "--pipeline", "airspeed",
-           "--profile", str(PROFILES / f"{airframe}.toml"), "--out", out]
+           "--profile", str(Path(profiles) / f"{airframe}.toml"), "--out", out]
     r = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT,
                        env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin", "COLUMNS": "200"})
     if r.returncode != 0:
@@ -201,6 +201,8 @@ def main() -> None:
     ap.add_argument("--logs-only", action="store_true", help="simulate the logs into the cache and stop")
     ap.add_argument("--reuse-calibration", action="store_true",
                     help="take the calibrated profiles already in the work directory (while iterating)")
+    ap.add_argument("--profiles", default=str(PROFILES), help="the user-style profiles NAME.toml to calibrate "
+                    "(another directory: a variant judged beside the committed ones; give it its own --out)")
     ap.add_argument("--seed-base", type=int, default=FREE_SEED0,
                     help=f"first fault-free seed (fault flights from +100): {FREE_SEED0} held out, "
                     f"{TUNING_SEED_BASE} the tuning set (never writes the doc)")
@@ -242,7 +244,8 @@ def main() -> None:
               f"({time.perf_counter() - t0:.0f} s)", flush=True)
         if a.logs_only:
             return
-        cal_jobs = [(af, cal[af], str(work / f"{af}.calibrated.toml"), a.reuse_calibration) for af in airframes]
+        cal_jobs = [(af, cal[af], str(work / f"{af}.calibrated.toml"), a.reuse_calibration, a.profiles)
+                    for af in airframes]
         reports = dict(zip(airframes, pool.map(calibrate, cal_jobs, chunksize=1), strict=True))
         print(f"calibrated ({time.perf_counter() - t0:.0f} s)", flush=True)
         rjobs = [(p, reports[af][0], af, seed, kind, made[p]) for p, af, seed, kind in held]
