@@ -149,11 +149,10 @@ class AirspeedPipeline(Pipeline):
         rs = self.response.update(t, dt, inp.v_pitot, inp.vg, sig) if armed else self.response.state
         self._response = rs
         # the pitot-only tests (a pitot that stops following the IMU, a bias against the fixed-scale triangle)
-        # halt adaptation as the others do
-        pz = max(rs.z, tri.z) if armed else 0.0
-        if pz > 0.0:
-            dec = dec._replace(half=dec.half or pz > p.freeze_fraction, low=dec.low and pz < p.unfreeze_fraction)
-        self._pitot_only = pz
+        # feed the isolation only: halting adaptation at half their threshold froze the wind estimate on
+        # fault-free flights (the triangle at 0.6 of its threshold on tuning seed 5013), and R1 then swung with
+        # the heading (docs/airspeed.md, "Constant-speed propellers"); a diagnosis freezes as before
+        self._pitot_only = max(rs.z, tri.z) if armed else 0.0
         self.update_diagnosis(t, inp, res, dec, g, lv, gps_state, armed_r1)
         self._publish(res, g, lv, armed, armed_r1, gps_incons)
         self.series["alpha"] = inp.alpha
