@@ -17,7 +17,7 @@ from groundfdi.calibrate.airspeed_pitot_only import response_threshold
 from groundfdi.methods.pitot_response import PitotResponse, airpath_acceleration, detrended_rss
 from groundfdi.pipelines.airspeed import AirspeedParams
 from groundfdi.pipelines.airspeed.checks import LevelState
-from groundfdi.pipelines.airspeed.isolation import Signatures, hypotheses
+from groundfdi.pipelines.airspeed.isolation import Signatures, hypotheses, pitot_only_misfit
 
 HZ = 10.0
 TAUS = (5.0, 10.0, 20.0, 40.0)
@@ -137,13 +137,24 @@ def test_response_implicates_the_pitot_only():
     and GPS misfit by (1.5 / 0.5)^2 = 9, more than the margin."""
     p = AirspeedParams()
     lv = LevelState((0.0, 0.0, 0.0, 0.0), [0.0, 0.0, 0.0, 0.0], [1.0, 0.5, 1.0, 0.2], False, False, True)
-    fits = hypotheses(p, lv, Signatures(0.3, 0.1, True, True, 1.5), 0)
+    miss = pitot_only_misfit(p, 1.5, math.nan, math.nan)
+    assert miss == pytest.approx(9.0)
+    fits = hypotheses(p, lv, Signatures(0.3, 0.1, True, True, 1.5, miss), 0)
     assert fits["airspeed_sensor"].chi2 == pytest.approx(0.0)
     for k in ("propulsion", "gps"):
         assert fits[k].chi2 - fits["airspeed_sensor"].chi2 == pytest.approx(9.0)
         assert fits[k].chi2 > p.isolation_margin
-    quiet = hypotheses(p, lv, Signatures(0.3, 0.1, True, True, 0.0), 0)
+    quiet = hypotheses(p, lv, Signatures(0.3, 0.1, True, True, 0.0, 0.0), 0)
     assert quiet["propulsion"].chi2 == pytest.approx(0.0)
+
+
+def test_triangle_misfit_counts_its_deviation_and_the_scale_spread():
+    """b = -2.8 +- 0.76 m/s against a threshold of 1.87 m/s (tuning seed 5153 at 150 s): 2.8^2 / (0.76^2 +
+    0.935^2) = 5.40; uncalibrated (threshold inf) or not observable (nan): 0."""
+    p = AirspeedParams(triangle_threshold=1.87)
+    assert pitot_only_misfit(p, 0.0, -2.8, 0.76) == pytest.approx(2.8**2 / (0.76**2 + 0.935**2))
+    assert pitot_only_misfit(AirspeedParams(), 0.0, -2.8, 0.76) == 0.0
+    assert pitot_only_misfit(p, 0.0, math.nan, math.nan) == 0.0
 
 
 def test_calibrated_threshold_is_the_margin_times_the_largest():

@@ -30,8 +30,8 @@ otherwise ``airspeed_inconsistent`` (pitot or GPS).
 
 The pitot-only tests (``response.py``: the pitot does not follow the IMU's accelerations, frozen or
 lagging; ``triangle.py``: a bias against the GPS wind triangle with the scale fixed) implicate the
-pitot only: their z (test over threshold) adds (z / sigma fraction)^2 to the misfits of propulsion
-and GPS, and z >= 1 is a pitot signature of its own (held as the others).
+pitot only: ``pitot_only_misfit`` is added to the misfits of propulsion and GPS, and z (test over
+threshold) >= 1 is a pitot signature of its own (held as the others).
 """
 
 from __future__ import annotations
@@ -64,6 +64,8 @@ class Signatures(NamedTuple):
     thrust: bool = True  # the thrust-model residuals R2, R5 carry evidence (False: constant-speed propeller)
     #: the pitot-only tests' z (the larger of response.py's and triangle.py's): >= 1 the pitot's signature
     pitot_only: float = 0.0
+    #: their misfit of every hypothesis but the pitot's (2 ln LR units; ``pitot_only_misfit``)
+    pitot_misfit: float = 0.0
 
 
 class Isolation(NamedTuple):
@@ -71,6 +73,19 @@ class Isolation(NamedTuple):
     since: dict[str, float]  # the signatures' new hold timers (name -> since when)
     fits: dict[str, Fit]  # each hypothesis's size and misfit
     candidates: tuple[str, ...]  # the hypotheses within the margin of the best, best first
+
+
+def pitot_only_misfit(p: AirspeedParams, response_z: float, bias: float, bias_sd: float) -> float:
+    """What the pitot-only tests say against every hypothesis but the pitot's, in 2 ln LR: the response
+    test's (z / sigma fraction)^2 (weighted as the levels are), and the triangle's bias b^2 / (sd^2 +
+    (sigma fraction x threshold)^2): its own deviation and the fault-free spread of the calibrated scale
+    (the threshold is 1.5 x the largest fault-free |b| - 3 sd) together."""
+    f = p.isolation_sigma_fraction
+    out = (response_z / f) ** 2 if response_z > 0.0 else 0.0
+    h = p.triangle_threshold
+    if bias == bias and bias_sd == bias_sd and math.isfinite(h) and h > 0.0:
+        out += bias * bias / (bias_sd * bias_sd + (f * h) ** 2)
+    return out
 
 
 def hypotheses(p: AirspeedParams, lv: LevelState, sg: Signatures, gps_state: int) -> dict[str, Fit]:
@@ -89,12 +104,11 @@ def hypotheses(p: AirspeedParams, lv: LevelState, sg: Signatures, gps_state: int
     fits = {"airspeed_sensor": pitot,
             "propulsion": fit_signature(y, sigma, (0.0, 1.0, r5_per_r2)),
             "gps": fit_signature(y, sigma, (1.0, 0.0, 0.0))}
-    # the pitot-only tests: a misfit of every hypothesis but the pitot's
-    # (a thrust-model or GPS error moves the aircraft and the pitot together), weighted as the levels are
-    if sg.pitot_only > 0.0:
-        miss = (sg.pitot_only / f) ** 2
+    # the pitot-only tests: a misfit of every hypothesis but the pitot's (a thrust-model or GPS error moves
+    # the aircraft and the pitot together and leaves the fixed-scale triangle alone)
+    if sg.pitot_misfit > 0.0:
         for k in ("propulsion", "gps"):
-            fits[k] = Fit(fits[k].size, fits[k].chi2 + miss)
+            fits[k] = Fit(fits[k].size, fits[k].chi2 + sg.pitot_misfit)
     excluded = ("gps",) if gps_state > 0 else (("airspeed_sensor", "propulsion") if gps_state < 0 else ())
     if not sg.thrust:  # no thrust model to be off: propulsion is not diagnosable
         excluded += ("propulsion",)

@@ -16,7 +16,16 @@ from ...pipeline import Pipeline, register
 from ...signals import SignalState
 from .checks import Decisions, GlrtCheck, GpsCheck, LevelCheck, LevelState, ParameterGuard, Triple, decide
 from .halt import AdaptationHalt
-from .isolation import HYPOTHESES, INCONSISTENT, Isolation, ResetToNormal, Signatures, evidence, isolate
+from .isolation import (
+    HYPOTHESES,
+    INCONSISTENT,
+    Isolation,
+    ResetToNormal,
+    Signatures,
+    evidence,
+    isolate,
+    pitot_only_misfit,
+)
 from .params import AirspeedParams, thrust_model
 from .residuals import Inputs, ResidualGenerator, Residuals, stale_reason
 from .response import ResponseCheck
@@ -85,6 +94,7 @@ class AirspeedPipeline(Pipeline):
         self._response = self.response.state
         self.triangle = TriangleCheck(p)
         self._pitot_only = 0.0  # the larger z of the response and triangle tests (armed)
+        self._pitot_misfit = 0.0  # their misfit of the hypotheses but the pitot's (isolation.pitot_only_misfit)
         self.halt = AdaptationHalt(p, self.residuals.ekf, self.residuals.observer)
         self.reset_normal = ResetToNormal(p)
         #: the thrust law T(n, V) of (3) holds: R2, R3, R5 carry evidence. A governed constant-speed
@@ -153,6 +163,7 @@ class AirspeedPipeline(Pipeline):
         # fault-free flights (the triangle at 0.6 of its threshold on tuning seed 5013), and R1 then swung with
         # the heading (docs/airspeed.md, "Constant-speed propellers"); a diagnosis freezes as before
         self._pitot_only = max(rs.z, tri.z) if armed else 0.0
+        self._pitot_misfit = pitot_only_misfit(p, rs.z, tri.b, tri.sd) if armed else 0.0
         self.update_diagnosis(t, inp, res, dec, g, lv, gps_state, armed_r1)
         self._publish(res, g, lv, armed, armed_r1, gps_incons)
         self.series["alpha"] = inp.alpha
@@ -166,7 +177,7 @@ class AirspeedPipeline(Pipeline):
         s = self.series
         if self.diagnosis is None or self.diagnosis == INCONSISTENT:
             share, lam = self.residuals.pitot_share(inp)
-            sg = Signatures(share, lam, armed_r1, self.thrust_model, self._pitot_only)
+            sg = Signatures(share, lam, armed_r1, self.thrust_model, self._pitot_only, self._pitot_misfit)
             iso = isolate(self.params, dec, g, self.glrt.gamma, lv, sg, gps_state, self._signatures, t)
             self._signatures = iso.since
             s["chi2_pitot"], s["chi2_propulsion"], s["chi2_gps"] = (iso.fits[k].chi2 for k in HYPOTHESES)
