@@ -148,11 +148,15 @@ def test_response_implicates_the_pitot_only():
     assert quiet["propulsion"].chi2 == pytest.approx(0.0)
 
 
-def test_triangle_misfit_counts_its_deviation_and_the_scale_spread():
-    """b = -2.8 +- 0.76 m/s against a threshold of 1.87 m/s (tuning seed 5153 at 150 s): 2.8^2 / (0.76^2 +
-    0.935^2) = 5.40; uncalibrated (threshold inf) or not observable (nan): 0."""
+def test_triangle_misfit_counts_its_deviation_beyond_the_scale_spread():
+    """Threshold 1.87 m/s (fault-free spread 1.87 / 1.5 = 1.247 m/s): b = -2.8 +- 0.76 m/s misfits by
+    (2.8 - 1.247)^2 / (0.76^2 + (0.5 x 1.247)^2); -1.2 +- 0.07 (within the spread): 0; uncalibrated
+    (threshold inf) or not observable (nan): 0."""
     p = AirspeedParams(triangle_threshold=1.87)
-    assert pitot_only_misfit(p, 0.0, -2.8, 0.76) == pytest.approx(2.8**2 / (0.76**2 + 0.935**2))
+    spread = 1.87 / 1.5
+    want = (2.8 - spread) ** 2 / (0.76**2 + (0.5 * spread) ** 2)
+    assert pitot_only_misfit(p, 0.0, -2.8, 0.76) == pytest.approx(want)
+    assert pitot_only_misfit(p, 0.0, -1.2, 0.07) == 0.0
     assert pitot_only_misfit(AirspeedParams(), 0.0, -2.8, 0.76) == 0.0
     assert pitot_only_misfit(p, 0.0, math.nan, math.nan) == 0.0
 

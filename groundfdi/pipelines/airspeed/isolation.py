@@ -77,14 +77,19 @@ class Isolation(NamedTuple):
 
 def pitot_only_misfit(p: AirspeedParams, response_z: float, bias: float, bias_sd: float) -> float:
     """What the pitot-only tests say against every hypothesis but the pitot's, in 2 ln LR: the response
-    test's (z / sigma fraction)^2 (weighted as the levels are), and the triangle's bias b^2 / (sd^2 +
-    (sigma fraction x threshold)^2): its own deviation and the fault-free spread of the calibrated scale
-    (the threshold is 1.5 x the largest fault-free |b| - 3 sd) together."""
+    test's (z / sigma fraction)^2 (weighted as the levels are), and the triangle's bias beyond the
+    fault-free spread of the calibrated scale, e = |b| - threshold / margin (the largest fault-free
+    |b| - 3 sd of the calibration flights), e^2 / (sd^2 + (sigma fraction x that spread)^2). Within the
+    spread the triangle says nothing: counted there, a -1.2 m/s estimate (what fault-free flights reach)
+    turned a later detection of the high-wing's engine power drop into a wrong pitot critical."""
     f = p.isolation_sigma_fraction
     out = (response_z / f) ** 2 if response_z > 0.0 else 0.0
     h = p.triangle_threshold
     if bias == bias and bias_sd == bias_sd and math.isfinite(h) and h > 0.0:
-        out += bias * bias / (bias_sd * bias_sd + (f * h) ** 2)
+        spread = h / p.triangle_margin
+        excess = abs(bias) - spread
+        if excess > 0.0:
+            out += excess * excess / (bias_sd * bias_sd + (f * spread) ** 2)
     return out
 
 
