@@ -29,5 +29,8 @@ def synthetic_flight(seed: int, n: int, dt: float = 0.04) -> tuple[dict[str, np.
     s["gps_incons"][::97] = np.nan
     s["alpha"] = 0.05 + rng.normal(0, 0.01, n)
     s["cx_imu"] = -0.04 + rng.normal(0, 0.01, n)
+    s["response_g"] = rng.uniform(-10.0, 25.0, n)
+    s["response_g"][: n // 20] = np.nan  # the response test's window filling
+    s["triangle_lo"] = np.where(np.arange(n) < n // 5, np.nan, rng.uniform(-0.5, 1.0, n))  # heading not turned yet
     assert set(_CAL_SERIES) <= set(s)
     return s, [1.0 + 0.01 * rng.normal()], []
