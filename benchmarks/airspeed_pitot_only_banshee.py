@@ -7,13 +7,12 @@ pitot-only tests").
 Calibrates the Banshee profile on --cal-flights fault-free flights (seeds 100+, as
 benchmarks/airspeed_eval.py), then replays --hours of other fault-free flights (seeds 1000+) and the
 pitot / GPS / propulsion isolation cases of airspeed_eval (seeds 3300+, 3400+, 3500+, 4 each) twice:
-with the calibrated thresholds and with both tests off (thresholds inf), and prints both.
+with the calibrated thresholds and with both tests off (thresholds 0), and prints both.
 """
 
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 import time
 from dataclasses import replace
@@ -44,8 +43,8 @@ def main() -> None:
              ("30 % thrust loss",
               lambda s: (flight(s, duration_s=420, faults=(sim.Fault("thrust_loss", 300.0, 0.3),)), 300.0),
               "propulsion", 3500))
-    for name, params in (("calibrated", P), ("off", replace(P, response_threshold=math.inf,
-                                                             triangle_threshold=math.inf))):
+    for name, params in (("calibrated", P), ("off", replace(P, response_threshold=0.0,
+                                                             triangle_threshold=0.0))):
         lines, summary = false_alarms(params, prof, a.hours)
         print(f"--- pitot-only tests {name}: {summary['alarms']} false alarms in {summary['hours']:.1f} h", flush=True)
         print("\n".join(x for x in lines if x.startswith("- ")), flush=True)

@@ -151,7 +151,7 @@ def test_response_implicates_the_pitot_only():
 def test_triangle_misfit_counts_its_deviation_beyond_the_scale_spread():
     """Threshold 1.87 m/s (fault-free spread 1.87 / 1.5 = 1.247 m/s): b = -2.8 +- 0.76 m/s misfits by
     (2.8 - 1.247)^2 / (0.76^2 + (0.5 x 1.247)^2); -1.2 +- 0.07 (within the spread): 0; uncalibrated
-    (threshold inf) or not observable (nan): 0."""
+    (threshold 0) or not observable (nan): 0."""
     p = AirspeedParams(triangle_threshold=1.87)
     spread = 1.87 / 1.5
     want = (2.8 - spread) ** 2 / (0.76**2 + (0.5 * spread) ** 2)
@@ -163,7 +163,7 @@ def test_triangle_misfit_counts_its_deviation_beyond_the_scale_spread():
 
 def test_calibrated_threshold_is_the_margin_times_the_largest():
     """calibrate: 1.5 x the largest armed g of the fault-free flights; disarmed and nan samples
-    ignored; no IMU anywhere: inf (off)."""
+    ignored; no IMU anywhere: 0 (off)."""
     def flight(g: list[float], armed: list[float]) -> tuple[dict[str, np.ndarray], list[float], list[float]]:
         return {"response_g": np.array(g), "armed": np.array(armed)}, [], []
 
@@ -172,4 +172,4 @@ def test_calibrated_threshold_is_the_margin_times_the_largest():
     assert thr == pytest.approx(30.0)
     assert "20.00" in line
     thr, _ = response_threshold(serial_map, [flight([math.nan], [1])], AirspeedParams())
-    assert math.isinf(thr)
+    assert thr == 0.0

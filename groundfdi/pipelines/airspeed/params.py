@@ -9,7 +9,6 @@ the named constants of the step, each with its reason.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -160,8 +159,8 @@ class AirspeedParams:
                                  "(g 77-194) from fault-free flights (g <= 26); 60 s only delayed them")
     response_taus: list[float] = param([5.0, 10.0, 20.0, 40.0], doc="the finite lags tried (the frozen reading, "
                                        "tau = inf, always is)", units="s")
-    response_threshold: float = param(math.inf, doc="g above this is the pitot's signature (calibrate: "
-                                      "response_margin x the largest fault-free g; inf: not calibrated, off)", lo=0.0)
+    response_threshold: float = param(0.0, doc="g above this is the pitot's signature (calibrate: "
+                                      "response_margin x the largest fault-free g; 0: not calibrated, off)", lo=0.0)
     response_margin: float = param(1.5, doc="calibrate: response_threshold is this x the largest fault-free g",
                                    lo=1.0, source="as the GPS check's 1.5 x the largest fault-free value")
     # --- pitot bias against the GPS wind triangle with the scale fixed (triangle.py, methods/triangle_bias.py;
@@ -176,9 +175,9 @@ class AirspeedParams:
                                    "(docs/sim-lightplane.md); tuning flights 5152-5155 and 5000-5003")
     triangle_sigmas: float = param(3.0, doc="the bias counts as |b| - this x its standard deviation", lo=0.0,
                                    source="a 3-sigma lower bound (set a priori)")
-    triangle_threshold: float = param(math.inf, doc="|b| - triangle_sigmas sd above this is the pitot's signature "
+    triangle_threshold: float = param(0.0, doc="|b| - triangle_sigmas sd above this is the pitot's signature "
                                       "(calibrate: triangle_margin x the largest fault-free value, at least 0.5 m/s; "
-                                      "inf: not calibrated, off)", units="m/s", lo=0.0)
+                                      "0: not calibrated, off)", units="m/s", lo=0.0)
     triangle_margin: float = param(1.5, doc="calibrate: triangle_threshold is this x the largest fault-free value",
                                    lo=1.0, source="as the GPS check's 1.5 x the largest fault-free value")
     # --- adaptation halt, Sec. VIII (halt.py)
