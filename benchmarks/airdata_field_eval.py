@@ -288,6 +288,9 @@ def main() -> None:
                     help="one fault-free flight in moderate turbulence per airframe")
     ap.add_argument("--reuse-calibration", action="store_true",
                     help="use calibrated profiles already in the work directory (same code only!)")
+    ap.add_argument("--seed-base", type=int, default=FREE_SEED0, help="first seed of the held-out flights "
+                    f"(fault-free from it, fault flights from it + {FAULT_SEED0 - FREE_SEED0}); another base "
+                    "gives tuning flights apart from the held-out ones (the calibration flights stay)")
     ap.add_argument("--procs", type=int, default=2, choices=(1, 2))
     ap.add_argument("--no-doc", action="store_true", help="print only, do not write docs/airdata.md")
     a = ap.parse_args()
@@ -305,18 +308,19 @@ def main() -> None:
             seed = CAL_SEED0 + 10 * i + k
             cal.setdefault(af, []).append(Job(str(logs / f"cal_{af}_{seed}.tlog"), af, seed, turb))
     held: list[Job] = []
+    free0, fault0 = a.seed_base, a.seed_base + FAULT_SEED0 - FREE_SEED0
     for j in range(a.free_flights):
-        af, seed, turb = airframes[j % len(airframes)], FREE_SEED0 + j, FREE_TURB[j % len(FREE_TURB)]
+        af, seed, turb = airframes[j % len(airframes)], free0 + j, FREE_TURB[j % len(FREE_TURB)]
         held.append(Job(str(logs / f"free_{af}_{turb}_{seed}.tlog"), af, seed, turb, gap=j % 2 == 1))
     for i, af in enumerate(airframes if a.moderate else ()):
-        seed = FREE_SEED0 + 90 + i
+        seed = free0 + 90 + i
         held.append(Job(str(logs / f"free_{af}_moderate_{seed}.tlog"), af, seed, "moderate"))
     for n, kind in enumerate(kinds):
         for i, af in enumerate(airframes):
             for k, turb in enumerate(("very_light", "light")):
                 if turb not in a.fault_turbulence.split(","):
                     continue
-                seed = FAULT_SEED0 + 10 * n + 2 * i + k
+                seed = fault0 + 10 * n + 2 * i + k
                 slug = "".join(c if c.isalnum() else "_" for c in kind)
                 held.append(Job(str(logs / f"fault_{af}_{turb}_{slug}_{seed}.tlog"), af, seed, turb, kind,
                                 duration_s=FAULT_S))

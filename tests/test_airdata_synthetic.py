@@ -44,12 +44,14 @@ def calibrated(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str]:
 def test_calibrate_fits_the_models_and_reports_them(calibrated: tuple[Path, str]) -> None:
     out, report = calibrated
     p = load_profile(out).pipelines["airdata"]
-    assert p.synthetic_angles and len(p.synthetic_coef) == 12
-    # the lift slope a_1 = (1 + up-wash) m / (S C_La): 750 kg, 14.9 m^2, C_La of a light wing 4.5-5.5
-    assert 8.0 < p.synthetic_coef[1] < 14.0
+    assert p.synthetic_angles and len(p.synthetic_coef) == 15 and len(p.synthetic_envelope) == 4
+    # the lift slope at the middle of the fitted range, a_1 + 2 a_4 x = (1 + up-wash) m / (S C_La):
+    # 750 kg, 14.9 m^2, C_La of a light wing 4.5-5.5
+    x_mid = 0.5 * (p.synthetic_envelope[0] + p.synthetic_envelope[1])
+    assert 8.0 < p.synthetic_coef[1] + 2.0 * p.synthetic_coef[4] * x_mid < 14.0
     # above the fit's own noise (0.1 deg) and below Table 2's 2 deg AoA bias (1.2 deg on this flight)
     assert 0.002 < p.synthetic_threshold[0] < 0.035
-    assert "synthetic lift model" in report and "synthetic thresholds" in report
+    assert "synthetic lift model" in report and "synthetic alpha threshold" in report
 
 
 def test_aoa_drift_raised_while_it_grows(calibrated: tuple[Path, str], tmp_path: Path) -> None:

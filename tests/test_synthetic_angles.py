@@ -15,6 +15,7 @@ from groundfdi.methods.synthetic_angles import (
     SyntheticConfig,
     flight_path_alpha,
     likelihood_margin,
+    noise_moments,
     regressors,
     solve_models,
 )
@@ -75,51 +76,60 @@ def flight(n: int, seed: int, gust: float = 0.0, flap_cl: float = 0.0, vane_bias
             "phi": phi, "theta": theta, "vd": vd, "alpha_v": alpha_v, "beta_v": beta_v}
 
 
-def fitted_monitor() -> SyntheticAngleMonitor:
-    """Coefficients by least squares on the smoothed columns of a fault-free flight, thresholds
-    as calibrate sets them (groundfdi/calibrate/airdata_synthetic.py)."""
+def fitted_monitor() -> tuple[SyntheticAngleMonitor, np.ndarray]:
+    """Coefficients by least squares on the smoothed columns of a fault-free flight, the envelope
+    and the thresholds as calibrate sets them (groundfdi/calibrate/airdata_synthetic.py)."""
     f = flight(30000, seed=1)
     mon = SyntheticAngleMonitor(None, SyntheticConfig(threshold=(1e30, 1e30), sigma_path=1.0))
-    ys, rows, noise = [], [], 0.0
+    ys, rows, noise = [], [], []
     for k in range(len(f["t"])):
         run(mon, f, k)
         ys.append(mon.y.copy())
         rows.append(mon.rows.copy())
-        noise += mon.regressor_noise(0.25, f["qbar"][k])
+        noise.append(mon.regressor_noise(0.25, f["qbar"][k]))
     Y, X = np.array(ys), np.array(rows)
+    env = np.array([[X[:, 0, 1].min(), X[:, 0, 1].max()], [X[:, 1, 1].min(), X[:, 1, 1].max()]])
     mon.coef = solve_models(np.einsum("nki,nkj->kij", X, X), np.einsum("nki,nk->ki", X, Y),
-                            np.array([noise, 0.0, noise]), X[:, 0].T @ X[:, 1], X[:, 0].T @ Y[:, 1])
+                            noise_moments(np.array(noise), X[:, 0, 1]), X[:, 0].T @ X[:, 1], X[:, 0].T @ Y[:, 1])
     mon.reset()
-    dev = np.array([run(mon, f, k)[1] for k in range(len(f["t"]))])[1000:]
+    dev = np.array([run(mon, f, k, env)[1] for k in range(len(f["t"]))])[1000:]
     mon.cfg.threshold = (1.25 * np.abs(dev[:, 0]).max(), 1.25 * np.abs(dev[:, 2]).max())
     mon.cfg.sigma_path = float(np.sqrt(np.mean(dev[:, 1] ** 2)))
-    return mon
+    return mon, env
 
 
-def run(mon: SyntheticAngleMonitor, f: dict[str, np.ndarray], k: int) -> tuple[np.ndarray, np.ndarray]:
+def run(mon: SyntheticAngleMonitor, f: dict[str, np.ndarray], k: int,
+        env: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     ap = flight_path_alpha(f["theta"][k], f["phi"][k], f["beta_v"][k], f["vd"][k], f["V"][k])
-    rows = regressors(f["fy"][k], f["fz"][k], f["p"][k], f["q"][k], f["r"][k], f["V"][k], f["qbar"][k], ap)[0]
+    rows = regressors(f["fy"][k], f["fz"][k], f["p"][k], f["q"][k], f["r"][k], f["V"][k], f["qbar"][k], ap,
+                      env)[0]
     return mon.update(f["t"][k], f["alpha_v"][k], f["beta_v"][k], rows, True), mon.deviation.copy()
 
 
-def flags_of(f: dict[str, np.ndarray], mon: SyntheticAngleMonitor) -> np.ndarray:
+def flags_of(f: dict[str, np.ndarray], fitted: tuple[SyntheticAngleMonitor, np.ndarray]) -> np.ndarray:
+    mon, env = fitted
     mon.reset()
-    return np.array([run(mon, f, k)[0] for k in range(len(f["t"]))])
+    return np.array([run(mon, f, k, env)[0] for k in range(len(f["t"]))])
 
 
 @pytest.fixture(scope="module")
-def monitor() -> SyntheticAngleMonitor:
+def monitor() -> tuple[SyntheticAngleMonitor, np.ndarray]:
     return fitted_monitor()
 
 
-def test_fit_recovers_the_lift_slope_and_the_boom(monitor: SyntheticAngleMonitor) -> None:
-    a0, a1, a2, a3 = monitor.coef[0]
-    assert a1 == pytest.approx((1 + C_UP) * M / (S * CLA), rel=0.03)  # m / (S C_La), with the up-wash
+def test_fit_recovers_the_lift_slope_and_the_boom(monitor: tuple[SyntheticAngleMonitor, np.ndarray]) -> None:
+    mon, env = monitor
+    a0, a1, a2, a3, a4 = mon.coef[0]
+    # the slope at the middle of the envelope, m / (S C_La) with the up-wash (the linear lift of
+    # this flight: a narrow range, so a_1 and a_4 are each ill-determined, their slope is not)
+    x_mid = env[0].mean()
+    assert a1 + 2.0 * a4 * x_mid == pytest.approx((1 + C_UP) * M / (S * CLA), rel=0.03)
     assert a2 == pytest.approx(Y_V, rel=0.1) and a3 == pytest.approx(-X_V, abs=0.3)
-    assert monitor.coef[2][1] == pytest.approx(M / (S * CYB), rel=0.1)
+    b1, b4 = mon.coef[2][1], mon.coef[2][4]
+    assert b1 + b4 * x_mid == pytest.approx(M / (S * CYB), rel=0.1)
 
 
-def test_vane_bias_flagged_gust_flap_and_pitot_not(monitor: SyntheticAngleMonitor) -> None:
+def test_vane_bias_flagged_gust_flap_and_pitot_not(monitor: tuple[SyntheticAngleMonitor, np.ndarray]) -> None:
     n, onset = 9000, 3000
     bias = flags_of(flight(n, 11, vane_bias=math.radians(1.0), onset=onset), monitor)
     assert bias[onset + 150:, 0].mean() > 0.95  # within 3 s of the onset, then held

@@ -43,7 +43,7 @@ from ..atmosphere import tas_from_ias
 from ..events import Verdict
 from ..methods.airdata_model import P_FAULTS
 from ..methods.ats_ukf import MODE_INIT, MODE_NAMES, AtsUkf
-from ..methods.synthetic_angles import flight_path_alpha, regressors
+from ..methods.synthetic_angles import N_COEF, flight_path_alpha, regressors
 from ..methods.turbulence_index import TurbulenceIndex
 from ..pipeline import Pipeline, register
 from ..signals import SignalState
@@ -103,6 +103,7 @@ class AirdataPipeline(Pipeline):
         self._config = params.config()
         self._vane = params.vane()
         self._synth = params.synthetic()
+        self._envelope = params.synthetic_envelope_array()
         self._record_regressors = params.synthetic_angles and not params.synthetic_coef  # for calibrate
         self._force: np.ndarray | None = None
         self.filter: AtsUkf | None = None
@@ -292,12 +293,13 @@ class AirdataPipeline(Pipeline):
         qbar = 0.5 * v.get("rho", RHO0) * V * V
         path_ok = te - tm.get("vd", -math.inf) <= PATH_MAX_AGE_S
         a_path = flight_path_alpha(y[4], y[3], y[2], v.get("vd", 0.0), V) if path_ok else math.nan
-        rows = regressors(u[1], u[2], u[3], u[4], u[5], V, qbar, a_path)[0]
+        rows = regressors(u[1], u[2], u[3], u[4], u[5], V, qbar, a_path, self._envelope)[0]
         syn, s = self._synth, self.series
-        fl = syn.update(te, float(y[1]), float(y[2]), rows, path_ok)
+        fl = syn.update(te, float(y[1]), float(y[2]), rows, path_ok, qbar)
+        s["qbar"] = qbar
         if self._record_regressors:  # calibrate fits the coefficients on the smoothed columns
             for k, name in enumerate(("lift", "path", "side")):
-                for j in range(1, 4):
+                for j in range(1, N_COEF):
                     s[f"x{j}_{name}"] = float(syn.rows[k, j])
                 s[f"y_{name}"] = float(syn.y[k])
             s["noise_x"] = syn.regressor_noise(self.params.sigma_accel, qbar)
@@ -315,7 +317,7 @@ class AirdataPipeline(Pipeline):
             return ""
         dev, what = (syn.deviation[0], "the lift and the flight path") if i == 1 else (syn.deviation[2],
                                                                                        "the side force")
-        return f"the vane {math.degrees(dev):+.1f} deg from {what}, > {math.degrees(syn.cfg.threshold[i - 1]):.1f} deg"
+        return f"the vane {math.degrees(dev):+.1f} deg from {what}, > {math.degrees(syn.limits[i - 1]):.1f} deg"
 
     # ---- dashboard (Pipeline.display / state_text)
     def display(self, sig: SignalState) -> list[tuple[str, float | None, str]]:

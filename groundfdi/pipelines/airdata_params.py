@@ -112,12 +112,21 @@ class AirdataParams:
                                    "AoA vane against the lift and the flight path, the sideslip vane against "
                                    "the side force; a flag sets the filter's F_A,i. Needs synthetic_coef (fitted "
                                    "by calibrate; until then the regressors are only recorded)")
-    synthetic_coef: list[float] = param([], doc="12 coefficients [a_0..a_3 lift, k_0..k_3 flight path, "
-                                        "b_0..b_3 side force] of the vane models of methods.synthetic_angles, "
-                                        "fitted by calibrate; empty = not fitted")
+    synthetic_coef: list[float] = param([], doc="15 coefficients [a_0..a_4 lift, k_0..k_4 flight path, "
+                                        "b_0..b_4 side force] of the vane models of methods.synthetic_angles, "
+                                        "fitted by calibrate (12, the first version's linear models, are read "
+                                        "with a_4 = k_4 = b_4 = 0); empty = not fitted")
+    synthetic_envelope: list[float] = param([], doc="[lo, hi] of the lift regressor -f_z / qbar [m^2/kg] "
+                                            "and of the flight-path alpha [rad] in the calibration "
+                                            "flights; outside it the models' quadratic terms go on along their "
+                                            "tangent (fitted by calibrate; empty = no limit)")
     synthetic_threshold: list[float] = param([0.0175, 0.0175], doc="T_alpha, T_beta on the low-passed, "
-                                             "baselined vane-minus-model deviations (fitted by calibrate)",
-                                             units="rad")
+                                             "baselined vane-minus-model deviations at high dynamic pressure "
+                                             "(fitted by calibrate)", units="rad")
+    synthetic_knee: list[float] = param([0.0, 0.0], doc="q_alpha, q_beta: the thresholds are T sqrt(1 + (q / "
+                                        "qbar)^2), wider at low dynamic pressure where the accelerometers' noise "
+                                        "and the unmodelled forces make a larger angle (fitted by calibrate; 0 = "
+                                        "constant T)", units="Pa")
     synthetic_sigma_path: float = param(0.01, doc="fault-free spread of the flight-path deviation (fitted "
                                         "by calibrate)", units="rad", lo=1e-6)
     synthetic_margin: float = param(2.0, doc="log-likelihood ratio by which 'the AoA vane is off' must "
@@ -140,8 +149,14 @@ class AirdataParams:
     def validate(self) -> None:
         for name in ("q_air", "eta", "threshold", "ofc_threshold", "turbulence_gain", "turbulence_tau_s"):
             _three(name, getattr(self, name))
-        if self.synthetic_coef and len(self.synthetic_coef) != 12:
-            raise ValueError(f"synthetic_coef: 12 values or none, got {len(self.synthetic_coef)}")
+        if self.synthetic_coef and len(self.synthetic_coef) not in (12, 15):
+            raise ValueError(f"synthetic_coef: 15 values (or the linear models' 12) or none, got "
+                             f"{len(self.synthetic_coef)}")
+        if self.synthetic_envelope and len(self.synthetic_envelope) != 4:
+            raise ValueError(f"synthetic_envelope: 4 values [x_lo, x_hi, alpha_lo, alpha_hi] or none, got "
+                             f"{len(self.synthetic_envelope)}")
+        if len(self.synthetic_knee) != 2 or min(self.synthetic_knee) < 0:
+            raise ValueError("synthetic_knee: 2 values >= 0 [alpha, beta]")
         if len(self.synthetic_threshold) != 2 or min(self.synthetic_threshold) <= 0:
             raise ValueError("synthetic_threshold: 2 positive values [alpha, beta]")
         if len(self.synthetic_tau_s) != 2 or min(self.synthetic_tau_s) <= 0:
@@ -177,11 +192,17 @@ class AirdataParams:
         the readings and regressors for calibrate to fit)."""
         if not self.synthetic_angles:
             return None
-        cfg = SyntheticConfig((self.synthetic_threshold[0], self.synthetic_threshold[1]), self.synthetic_sigma_path,
-                              self.synthetic_margin, self.synthetic_fit_z, self.synthetic_tau_s[0],
-                              self.synthetic_tau_s[1], self.synthetic_baseline_tau_s, self.synthetic_rebase_tau_s,
-                              self.synthetic_settle_s)
+        cfg = SyntheticConfig(threshold=(self.synthetic_threshold[0], self.synthetic_threshold[1]),
+                              knee=(self.synthetic_knee[0], self.synthetic_knee[1]),
+                              sigma_path=self.synthetic_sigma_path, margin=self.synthetic_margin,
+                              fit_z=self.synthetic_fit_z, tau_s=self.synthetic_tau_s[0],
+                              tau_path_s=self.synthetic_tau_s[1], baseline_tau_s=self.synthetic_baseline_tau_s,
+                              rebase_tau_s=self.synthetic_rebase_tau_s, settle_s=self.synthetic_settle_s)
         return SyntheticAngleMonitor(np.array(self.synthetic_coef) if self.synthetic_coef else None, cfg)
+
+    def synthetic_envelope_array(self) -> np.ndarray | None:
+        """``synthetic_envelope`` as (2, 2) [[x_lo, x_hi], [alpha_lo, alpha_hi]], None if not set."""
+        return np.array(self.synthetic_envelope, float).reshape(2, 2) if self.synthetic_envelope else None
 
     def vane(self) -> VaneModel | None:
         if self.measurement_model != "vane":
