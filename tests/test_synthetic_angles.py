@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from groundfdi.calibrate.airdata_synthetic import BIN_EDGES, N_BINS, spread
 from groundfdi.methods.synthetic_angles import (
     SyntheticAngleMonitor,
     SyntheticConfig,
@@ -46,13 +47,17 @@ C_UP, C_A0, X_V, Y_V = 0.08, 0.005, 0.6, 4.6
 
 
 def flight(n: int, seed: int, gust: float = 0.0, flap_cl: float = 0.0, vane_bias: float = 0.0,
-           pitot: float = 0.0, onset: int = 0) -> dict[str, np.ndarray]:
-    """Level flight at 45 m/s with a weave in bank and speed; from ``onset`` on: a vertical gust
-    (``gust`` m/s), a flap lift increment, a vane bias, a pitot bias."""
+           pitot: float = 0.0, onset: int = 0, slow: tuple[int, int] = (0, 0), slow_v: float = 27.0,
+           ssa_drift: float = 0.0) -> dict[str, np.ndarray]:
+    """Level flight at 45 m/s with a weave in bank and speed, at ``slow_v`` in the samples ``slow``
+    (a climb's dynamic pressure, a third of the cruise's); from ``onset`` on: a vertical gust
+    (``gust`` m/s), a flap lift increment, an AoA vane bias, a sideslip vane drift [rad/s] (up to
+    0.1 rad, Table 2), a pitot bias."""
     rng = np.random.default_rng(seed)
     t = np.arange(n) * DT
     after = t >= onset * DT
     V = 45.0 + 3.0 * np.sin(2 * np.pi * t / 60.0)
+    V[slice(*slow)] = slow_v
     phi = 0.4 * np.sin(2 * np.pi * t / 40.0)
     p = np.gradient(phi, DT)
     q = 0.02 * np.sin(2 * np.pi * t / 7.0)
@@ -71,6 +76,7 @@ def flight(n: int, seed: int, gust: float = 0.0, flap_cl: float = 0.0, vane_bias
     alpha_v = (1 + C_UP) * alpha_air + C_A0 + (p * Y_V - q * X_V) / V + vane_bias * after
     alpha_v += math.radians(0.15) * rng.standard_normal(n)
     beta_v = beta + math.radians(0.15) * rng.standard_normal(n)
+    beta_v += np.clip(ssa_drift * (t - onset * DT), -0.1, 0.1) * after
     v_m = V + pitot * after
     return {"t": t, "V": v_m, "qbar": 0.5 * RHO * v_m * v_m, "fy": fy, "fz": fz, "p": p, "q": q, "r": r,
             "phi": phi, "theta": theta, "vd": vd, "alpha_v": alpha_v, "beta_v": beta_v}
@@ -139,3 +145,51 @@ def test_vane_bias_flagged_gust_flap_and_pitot_not(monitor: tuple[SyntheticAngle
         assert not fl[:, 0].any(), kw
     side = flags_of(flight(n, 13, onset=onset), monitor)
     assert not side[:, 1].any()
+
+
+def side_deviations(f: dict[str, np.ndarray], fitted: tuple[SyntheticAngleMonitor, np.ndarray],
+                    knee: float = 0.0, threshold: float = 1e30) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """d_side, qbar and the sideslip flags over ``f`` with T_beta(qbar) = threshold sqrt(1 + (knee / qbar)^2)."""
+    mon, env = fitted
+    cfg = mon.cfg
+    saved = cfg.threshold, cfg.knee
+    cfg.threshold, cfg.knee = (1e30, threshold), (0.0, knee)
+    mon.reset()
+    d, fl = [], []
+    for k in range(len(f["t"])):
+        ap = flight_path_alpha(f["theta"][k], f["phi"][k], f["beta_v"][k], f["vd"][k], f["V"][k])
+        rows = regressors(f["fy"][k], f["fz"][k], f["p"][k], f["q"][k], f["r"][k], f["V"][k], f["qbar"][k], ap,
+                          env)[0]
+        fl.append(mon.update(f["t"][k], f["alpha_v"][k], f["beta_v"][k], rows, True, f["qbar"][k])[1])
+        d.append(mon.deviation[2])
+    cfg.threshold, cfg.knee = saved
+    return np.array(d), f["qbar"], np.array(fl)
+
+
+def test_threshold_that_follows_qbar_keeps_a_long_climb_quiet_and_a_cruise_bias_seen(
+        monitor: tuple[SyntheticAngleMonitor, np.ndarray]) -> None:
+    """Calibration as calibrate does it on a flight with one short climb (20 s at 27 m/s): a
+    constant T_beta (the first version: 1.25 x the largest deviation) is exceeded by the
+    accelerometer noise in a held-out climb that is slower and longer (2 min at 24 m/s: the same
+    side-force residual over a smaller dynamic pressure); T_beta(qbar) is not, and a sideslip
+    drift in cruise (Table 2's -0.01 rad/s) is still flagged within the paper's 6 s."""
+    settle = int(SyntheticConfig().settle_s / DT)
+    d, qbar, _ = side_deviations(flight(10000, 21, slow=(5000, 6000)), monitor)
+    d, qbar = np.abs(d[settle:]), qbar[settle:]
+    w = 1.0 / qbar**2
+    edges = BIN_EDGES
+    maxima = np.zeros(N_BINS)
+    np.maximum.at(maxima, np.clip(np.searchsorted(edges, qbar) - 1, 0, N_BINS - 1), d)
+    sigma0, c = spread(np.r_[d.size, w.sum(), w @ w, d @ d, w @ (d * d), maxima])
+    knee = c / sigma0
+    assert knee > 800.0  # the force part dominates below the cruise's 1200 Pa: the noise is a force
+    z = 1.25 * np.max(maxima / (sigma0 * np.hypot(1.0, knee / edges[1:])))
+    t_const = 1.25 * d.max()
+
+    climb = flight(8000, 22, slow=(1500, 7500), slow_v=24.0)
+    d_climb, _, flags = side_deviations(climb, monitor, knee, z * sigma0)
+    assert (np.abs(d_climb[settle:]) > t_const).any()  # the first version's constant T alarms in the climb
+    assert not flags.any()
+    drift = flight(3000, 23, onset=2000, ssa_drift=-0.01)
+    _, _, flags = side_deviations(drift, monitor, knee, z * sigma0)
+    assert not flags[:2000].any() and flags[2300:].all()  # from 6 s after the onset on
