@@ -41,7 +41,7 @@ MARGIN = 1.25  # T above the largest fault-free deviation (as fit_thresholds' ma
 LIFT_Z = 4.0  # T_alpha at least this many RMS of the fault-free lift deviation (few samples pass the gate)
 N_BINS = 48  # dynamic-pressure bins of the largest deviations, 12 % wide
 BIN_EDGES = MIN_QBAR * 1.12 ** np.arange(N_BINS + 1)  # 50 Pa .. 11 kPa (the last bin takes all above)
-MIN_SIGMA = 1e-5  # rad, floor of the fitted spread sigma_0
+MIN_SIGMA = 1e-4  # rad (0.006 deg, below the smoothed vane noise), floor of the fitted spread sigma_0
 MIN_SAMPLES = 500  # per model, over all logs (10 s at 50 Hz)
 SUMS = ("xx", "xy", "yy", "n", "noise", "zx", "zy")
 
@@ -144,7 +144,7 @@ def fit(logs: list[Path], probe: Any, params: AirdataParams, mapper: Mapper) -> 
         # the largest fault-free |d| / sigma(qbar) (each bin at its upper edge: its smallest sigma)
         z = np.max(d[k, 5:] / (sigma0 * np.hypot(1.0, knee / BIN_EDGES[1:])))
         z = max(MARGIN * float(z), floor)
-        thresholds.append(max(z * sigma0, 1e-4))
+        thresholds.append(z * sigma0)
         knees.append(knee)
         lines.append(f"  synthetic {name} threshold ({n} samples): {np.degrees(thresholds[-1]):.2f} deg x sqrt(1 + "
                      f"({knee:.0f} Pa / qbar)^2) = {z:.1f} x the fault-free spread sigma_0 "
