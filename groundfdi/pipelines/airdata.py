@@ -307,7 +307,7 @@ class AirdataPipeline(Pipeline):
             return
         d = syn.deviation
         s["d_lift"], s["d_path"], s["d_side"], s["llr_path"] = float(d[0]), float(d[1]), float(d[2]), syn.llr
-        s["syn_gate"], s["syn_armed"] = float(syn.gate), float(syn.armed)
+        s["syn_gate"], s["syn_armed"], s["syn_inside"] = float(syn.gate), float(syn.armed), float(syn.inside)
         self._force = np.array([False, bool(fl[0]), bool(fl[1])])
 
     def _why_synthetic(self, i: int) -> str:

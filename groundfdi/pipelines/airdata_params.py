@@ -3,6 +3,7 @@ logic (Lu et al. 2016), our additions (docs/airdata.md), and the builders of the
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -119,7 +120,8 @@ class AirdataParams:
     synthetic_envelope: list[float] = param([], doc="[lo, hi] of the lift regressor -f_z / qbar [m^2/kg] "
                                             "and of the flight-path alpha [rad] in the calibration "
                                             "flights; outside it the models' quadratic terms go on along their "
-                                            "tangent (fitted by calibrate; empty = no limit)")
+                                            "tangent and no AoA flag is raised (the lift model is not trusted "
+                                            "where it was not fitted); fitted by calibrate, empty = no limit")
     synthetic_threshold: list[float] = param([0.0175, 0.0175], doc="T_alpha, T_beta on the low-passed, "
                                              "baselined vane-minus-model deviations at high dynamic pressure "
                                              "(fitted by calibrate)", units="rad")
@@ -197,7 +199,9 @@ class AirdataParams:
                               sigma_path=self.synthetic_sigma_path, margin=self.synthetic_margin,
                               fit_z=self.synthetic_fit_z, tau_s=self.synthetic_tau_s[0],
                               tau_path_s=self.synthetic_tau_s[1], baseline_tau_s=self.synthetic_baseline_tau_s,
-                              rebase_tau_s=self.synthetic_rebase_tau_s, settle_s=self.synthetic_settle_s)
+                              rebase_tau_s=self.synthetic_rebase_tau_s, settle_s=self.synthetic_settle_s,
+                              lift_range=((self.synthetic_envelope[0], self.synthetic_envelope[1])
+                                          if self.synthetic_envelope else (-math.inf, math.inf)))
         return SyntheticAngleMonitor(np.array(self.synthetic_coef) if self.synthetic_coef else None, cfg)
 
     def synthetic_envelope_array(self) -> np.ndarray | None:
