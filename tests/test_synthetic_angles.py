@@ -193,3 +193,18 @@ def test_threshold_that_follows_qbar_keeps_a_long_climb_quiet_and_a_cruise_bias_
     drift = flight(3000, 23, onset=2000, ssa_drift=-0.01)
     _, _, flags = side_deviations(drift, monitor, knee, z * sigma0)
     assert not flags[:2000].any() and flags[2300:].all()  # from 6 s after the onset on
+
+
+def test_no_aoa_flag_outside_the_calibrated_lift_range(monitor: tuple[SyntheticAngleMonitor, np.ndarray]) -> None:
+    """The lift model fitted in cruise (x_L 0.007-0.010) is not trusted in a slow climb (27 m/s:
+    x_L 0.024): a 2 deg AoA vane bias there is not flagged, the same bias back in cruise is."""
+    mon, env = monitor
+    saved = mon.cfg.lift_range
+    mon.cfg.lift_range = (float(env[0, 0]), float(env[0, 1]))
+    try:
+        f = flight(6000, 31, vane_bias=math.radians(2.0), onset=1500, slow=(1000, 3500))
+        fl = flags_of(f, monitor)
+    finally:
+        mon.cfg.lift_range = saved
+    assert not fl[:3500, 0].any()
+    assert fl[3800:, 0].mean() > 0.95  # back in cruise (the filters settled within 6 s)
