@@ -50,8 +50,8 @@ vertical gust moves d_path far from both).
 **Thresholds that follow the dynamic pressure.** The accelerometers' noise and the forces the
 models miss are forces; the angle they make is force / qbar. So the lift and side-force
 deviations spread as ``sigma(qbar)^2 = sigma_0^2 + (c / qbar)^2`` (vane noise and angle-model
-error, then the force part): on the field flights the smoothed side-force residual was 0.04-0.05
-m/s^2 at every speed, 0.3 deg at the climb's 370 Pa and 0.15 deg in cruise. A constant T sized
+error, then the force part): on a field flight (highwing600) the smoothed side-force residual
+was 0.04-0.05 m/s^2 at every speed, 0.4 deg at the climb's 370 Pa and 0.2 deg in cruise. A constant T sized
 on the calibration climbs is blind in cruise and still short in a held-out climb; the threshold
 is ``T_i(qbar) = T_i sqrt(1 + (q_i / qbar)^2)``, q_i = c_i / sigma_0,i the knee below which the
 force part dominates (``calibrate`` fits both).
@@ -64,8 +64,9 @@ A gust (d_lift ~ 0), a flap change (d_path ~ 0) and a pitot fault (it scales qba
 moves but d_path does not) are none of them an AoA fault.
 
 Limits (docs/airdata.md): the elevator's and rudder's own lift and side force and the
-propeller's slipstream are not regressors (telemetry seldom carries the surfaces); without a
-fresh GPS down velocity the AoA test is off (no agreement, no flag).
+propeller's slipstream are not regressors (telemetry seldom carries the surfaces; a throttle
+term took nothing out of the field flights' residuals, whose simulator has no slipstream);
+without a fresh GPS down velocity, or outside the lift envelope, the AoA test is off.
 """
 
 from __future__ import annotations

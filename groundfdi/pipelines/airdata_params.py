@@ -112,7 +112,10 @@ class AirdataParams:
     synthetic_angles: bool = param(False, doc="second residual generator (methods.synthetic_angles): the "
                                    "AoA vane against the lift and the flight path, the sideslip vane against "
                                    "the side force; a flag sets the filter's F_A,i. Needs synthetic_coef (fitted "
-                                   "by calibrate; until then the regressors are only recorded)")
+                                   "by calibrate; until then the regressors are only recorded). Recommended on, "
+                                   "before calibrate, for an airframe with AoA and sideslip vanes: on the held-out "
+                                   "field flights it detects the vane drifts the filter alone follows, with 0 "
+                                   "false alarms in 5.7 h (docs/airdata.md)")
     synthetic_coef: list[float] = param([], doc="15 coefficients [a_0..a_4 lift, k_0..k_4 flight path, "
                                         "b_0..b_4 side force] of the vane models of methods.synthetic_angles, "
                                         "fitted by calibrate (12, the first version's linear models, are read "
