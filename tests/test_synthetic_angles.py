@@ -195,7 +195,7 @@ def test_threshold_that_follows_qbar_keeps_a_long_climb_quiet_and_a_cruise_bias_
     assert not flags[:2000].any() and flags[2300:].all()  # from 6 s after the onset on
 
 
-def test_no_aoa_flag_outside_the_calibrated_lift_range(monitor: tuple[SyntheticAngleMonitor, np.ndarray]) -> None:
+def test_no_aoa_flag_above_the_calibrated_lift_range(monitor: tuple[SyntheticAngleMonitor, np.ndarray]) -> None:
     """The lift model fitted in cruise (x_L 0.007-0.010) is not trusted in a slow climb (27 m/s:
     x_L 0.024): a 2 deg AoA vane bias there is not flagged, the same bias back in cruise is."""
     mon, env = monitor

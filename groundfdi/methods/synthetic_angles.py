@@ -56,9 +56,12 @@ on the calibration climbs is blind in cruise and still short in a held-out climb
 is ``T_i(qbar) = T_i sqrt(1 + (q_i / qbar)^2)``, q_i = c_i / sigma_0,i the knee below which the
 force part dominates (``calibrate`` fits both).
 
-**Envelope.** The lift model is not trusted where it was not fitted: no AoA flag while the
-smoothed x_L = -f_z / qbar is outside the calibration flights' range (``lift_range``: a climb
-slower or heavier than theirs; a held-out climb 5 % beyond it had a 2.8 deg lift deviation).
+**Envelope.** The lift model is not trusted where it was not fitted towards the stall: no AoA
+flag while the smoothed x_L = -f_z / qbar is above the calibration flights' range (``lift_range``:
+a climb slower or heavier than theirs; a tuning climb 5 % beyond it had a 2.8 deg lift
+deviation). Below the range (faster, lighter) the model goes on along its tangent and the
+test stays on: a two-sided hold blocked a drift on a leg flown faster than a short calibration
+flight's.
 
 A gust (d_lift ~ 0), a flap change (d_path ~ 0) and a pitot fault (it scales qbar, so d_lift
 moves but d_path does not) are none of them an AoA fault.
@@ -223,7 +226,7 @@ class SyntheticAngleMonitor:
         self.llr = 0.0
         self.limits = np.array(self.cfg.threshold, float)  # T_alpha(qbar), T_beta(qbar) of the last sample
         self.gate = False  # the flight path supports "the AoA vane is off by d_lift"
-        self.inside = True  # the smoothed x_L within the calibration flights' range
+        self.inside = True  # the smoothed x_L not above the calibration flights' range
 
     @property
     def armed(self) -> bool:
@@ -273,8 +276,7 @@ class SyntheticAngleMonitor:
         self.llr = float(likelihood_margin(d[0], d[1], c.sigma_path))
         self.gate = bool(path_ok and self.llr > c.margin and abs(d[1] - d[0]) < c.fit_z * c.sigma_path)
         armed = self.armed
-        lo, hi = c.lift_range
-        self.inside = bool(lo <= self.rows[0, 1] <= hi)
+        self.inside = bool(self.rows[0, 1] <= c.lift_range[1])
         lim = self.limits = np.array([threshold_at(c.threshold[i], c.knee[i], qbar) for i in (0, 1)])
         self.flags = np.array([armed and self.inside and self.gate and abs(d[0]) > lim[0],
                                armed and abs(d[2]) > lim[1]])

@@ -123,8 +123,9 @@ class AirdataParams:
     synthetic_envelope: list[float] = param([], doc="[lo, hi] of the lift regressor -f_z / qbar [m^2/kg] "
                                             "and of the flight-path alpha [rad] in the calibration "
                                             "flights; outside it the models' quadratic terms go on along their "
-                                            "tangent and no AoA flag is raised (the lift model is not trusted "
-                                            "where it was not fitted); fitted by calibrate, empty = no limit")
+                                            "tangent, and above the first no AoA flag is raised (the lift model is "
+                                            "not trusted towards the stall where it was not fitted); fitted by "
+                                            "calibrate, empty = no limit")
     synthetic_threshold: list[float] = param([0.0175, 0.0175], doc="T_alpha, T_beta on the low-passed, "
                                              "baselined vane-minus-model deviations at high dynamic pressure "
                                              "(fitted by calibrate)", units="rad")
