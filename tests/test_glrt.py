@@ -90,3 +90,17 @@ def test_ar_fit_and_whitening() -> None:
     pw = PreWhitener(phi[None, :])
     stream = np.array([pw(np.array([v]))[0] for v in r[:200]])
     np.testing.assert_allclose(stream[2:], ew[2:200], atol=1e-12)
+
+
+def test_a_window_of_equal_samples_does_not_blind_the_glrt() -> None:
+    """A residual held at exactly zero for a while (nothing to compare yet) fills the window with
+    equal samples: the scale fit must stop at its floor, not underflow into NaN estimates that the
+    warm start would carry on for the rest of the flight. A bias afterwards is still seen."""
+    rng = np.random.default_rng(3)
+    g = SlidingCauchyGLRT(1, 20)
+    stats = [g.step(np.array([x]))[0] for x in rng.standard_cauchy(40)]
+    stats += [g.step(np.zeros(1))[0] for _ in range(200)]
+    stats += [g.step(np.array([x]))[0] for x in rng.standard_cauchy(40)]
+    biased = [g.step(np.array([x + 5.0]))[0] for x in rng.standard_cauchy(40)]
+    assert np.all(np.isfinite(stats + biased)) and np.all(np.isfinite(g.location))
+    assert max(biased) > 5.0

@@ -34,6 +34,11 @@ import math
 import numpy as np
 from scipy.linalg import solve_toeplitz
 
+#: the smallest Cauchy scale beta a window is given: a window of (nearly) equal samples (a residual
+#: held at zero) otherwise drives log beta down until beta^2 underflows, and 1/(d^2 + beta^2) turns
+#: the estimates into NaN for the rest of the flight (the warm start carries them on)
+SCALE_FLOOR = 1e-9
+LOG_SCALE_FLOOR = math.log(SCALE_FLOOR)
 
 def fit_ar(x: np.ndarray, order: int) -> np.ndarray:
     """Yule-Walker AR(``order``) coefficients phi of a (fault-free) residual series.
@@ -145,7 +150,7 @@ def cauchy_mle(x: np.ndarray, x0: float | None = None, iterations: int = 60,
     n = x.shape[1]
     q1, med, q3 = np.percentile(x, [25, 50, 75])
     loc = np.array([0.0 if fix_location else (med if x0 is None else x0)])
-    tau = np.array([math.log(max((q3 - q1) / 2.0, 1e-9))])
+    tau = np.array([math.log(max((q3 - q1) / 2.0, SCALE_FLOOR))])
     for _ in range(iterations):
         if fix_location:
             tau = _h0_newton((x - loc[0]) ** 2, tau, n)
@@ -209,7 +214,7 @@ class SlidingCauchyGLRT:
         data = self.buf[:m]
         q1, med, q3 = np.percentile(data, [25, 50, 75], axis=1)
         x0 = med
-        tau1 = tau0 = np.log(np.maximum((q3 - q1) / 2.0, 1e-9))
+        tau1 = tau0 = np.log(np.maximum((q3 - q1) / 2.0, SCALE_FLOOR))
         w2 = data * data
         for _ in range(40):
             x0, tau1 = _h1_newton(data, x0, tau1, n)
@@ -235,7 +240,7 @@ class SlidingCauchyGLRT:
             d = buf - loc[:, None]
             inv = 1.0 / (d * d + b2[:, None])
             loc = loc + free * np.clip((4.0 / n) * b2 * (d * inv).sum(axis=1), -2.0 * beta, 2.0 * beta)
-            tau = tau + np.clip(2.0 - (4.0 / n) * b2 * inv.sum(axis=1), -1.0, 1.0)
+            tau = np.maximum(tau + np.clip(2.0 - (4.0 / n) * b2 * inv.sum(axis=1), -1.0, 1.0), LOG_SCALE_FLOOR)
         d = buf - loc[:, None]
         ll = n * tau - np.log(d * d + np.exp(2.0 * tau)[:, None]).sum(axis=1)  # l + N log(pi)
         stat = ll[:m] - ll[m:]
