@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -17,12 +18,13 @@ from .pooled import Corpus
 TRIANGLE_FLOOR = 0.5
 
 
-def _response_max(f: Any) -> float:
-    """The largest response statistic g of one kept flight's armed samples (-inf: none)."""
+def _armed_max(f: Any, series: str) -> float:
+    """The largest value of ``series`` over one kept flight's armed samples (-inf: none): the
+    response statistic g, or the triangle's |b| - k sd."""
     r = f[0]
-    g = r["response_g"][r["armed"] > 0]
-    g = g[np.isfinite(g)]
-    return float(g.max()) if g.size else -math.inf
+    x = r[series][r["armed"] > 0]
+    x = x[np.isfinite(x)]
+    return float(x.max()) if x.size else -math.inf
 
 
 def response_threshold(corpus: Corpus, kept: Sequence[Any], base: AirspeedParams) -> tuple[float, str]:
@@ -30,7 +32,7 @@ def response_threshold(corpus: Corpus, kept: Sequence[Any], base: AirspeedParams
     off) when no flight had the IMU."""
     if not base.response_check:
         return base.response_threshold, "response test: off (response_check = false)"
-    g = [x for x in corpus.each(_response_max, kept) if math.isfinite(x)]
+    g = [x for x in corpus.each(partial(_armed_max, series="response_g"), kept) if math.isfinite(x)]
     if not g:
         return 0.0, "response test: no flight with the IMU's ax and az: off (response_threshold = 0)"
     thr = round(base.response_margin * max(max(g), 1.0), 3)
@@ -39,20 +41,12 @@ def response_threshold(corpus: Corpus, kept: Sequence[Any], base: AirspeedParams
                  f"({base.response_margin:g} x)")
 
 
-def _triangle_max(f: Any) -> float:
-    """The largest |b| - k sd of the triangle test over one kept flight's armed samples (-inf: none)."""
-    r = f[0]
-    lo = r["triangle_lo"][r["armed"] > 0]
-    lo = lo[np.isfinite(lo)]
-    return float(lo.max()) if lo.size else -math.inf
-
-
 def triangle_threshold(corpus: Corpus, kept: Sequence[Any], base: AirspeedParams) -> tuple[float, str]:
     """(triangle_threshold, report line): ``triangle_margin`` x the largest fault-free |b| - k sd, at least
     ``TRIANGLE_FLOOR``; 0 (off) when the triangle never became observable."""
     if not base.triangle_check:
         return base.triangle_threshold, "triangle test: off (triangle_check = false)"
-    lo = [x for x in corpus.each(_triangle_max, kept) if math.isfinite(x)]
+    lo = [x for x in corpus.each(partial(_armed_max, series="triangle_lo"), kept) if math.isfinite(x)]
     if not lo:
         return 0.0, "triangle test: the heading never turned enough: off (triangle_threshold = 0)"
     thr = round(max(base.triangle_margin * max(lo), TRIANGLE_FLOOR), 3)
