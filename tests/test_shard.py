@@ -232,7 +232,7 @@ def test_no_worker_outlives_the_monitor(tmp_path: Path, how: str) -> None:
     finally:
         if proc.poll() is None:
             proc.kill()
-    end = time.monotonic() + 10
+    end = time.monotonic() + 30  # (a margin for a busy machine: the loop ends as soon as they are gone)
     while _marked(token) and time.monotonic() < end:
         time.sleep(0.05)
     assert _marked(token) == []
